@@ -1,0 +1,1 @@
+"""The pure core: parameters, kinematics, dynamics, motor model, LP (no rclpy)."""
