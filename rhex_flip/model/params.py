@@ -208,3 +208,12 @@ def load_surface(name_or_path: str | os.PathLike) -> SurfaceParams:
     p = Path(name_or_path)
     path = p if p.suffix in (".yaml", ".yml") else surface_path(str(name_or_path))
     return SurfaceParams.from_dict(read_ros_parameters(path, "surface"))
+
+
+def ranges(section: str) -> dict:
+    """The validation table of 'robot' or 'surface': name -> (lo, hi, lo_open, hi_open).
+
+    Nodes declare their ROS parameters with these ranges so that the ROS
+    descriptor and the core's validation can never disagree.
+    """
+    return {"robot": _ROBOT_RANGES, "surface": _SURFACE_RANGES}[section]

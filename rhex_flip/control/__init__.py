@@ -1,0 +1,1 @@
+"""Controller cores behind the on-robot nodes (no rclpy)."""

@@ -1,0 +1,175 @@
+"""What every rhex_flip node shares: declared parameters, diagnostics, main().
+
+Parameters are declared with descriptors (description with unit, range); a
+value out of range stops the node at start with a message naming the
+parameter and the range. Robot and surface constants are declared from the
+same tables the core validates with (rhex_flip.model.params).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from rhex_flip.model import params as P
+
+
+class StartupError(RuntimeError):
+    """The node cannot start: a parameter or file is invalid."""
+
+
+def declare(node: Node, name: str, default, description: str, lo=None, hi=None, read_only=False):
+    """Declare one parameter with a descriptor; returns its (validated) value."""
+    desc = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None and isinstance(default, bool):
+        raise TypeError("booleans have no range")
+    if lo is not None and isinstance(default, int):
+        desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    elif lo is not None:
+        desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    try:
+        value = node.declare_parameter(name, default, desc).value
+    except (InvalidParameterValueException, ParameterException) as exc:
+        rng = f" (allowed range [{lo}, {hi}])" if lo is not None else ""
+        raise StartupError(f"parameter '{name}': {exc}{rng}") from None
+    if isinstance(value, float) and not math.isfinite(value):
+        raise StartupError(f"parameter '{name}' = {value} is not finite")
+    return value
+
+
+def _declare_section(node: Node, section: str, defaults: dict, read_only=True) -> dict:
+    table = P.ranges(section)
+    out = {}
+    for key, default in defaults.items():
+        name = f"{section}.{key}"
+        if key in table:
+            lo, hi, _, _ = table[key]
+            hi = min(hi, 1e300)
+            default = float(default) if not isinstance(default, int) or key != "motors_per_pair" else default
+            out[key] = declare(node, name, default, f"{section} constant '{key}' (config/{section}.yaml)",
+                               lo, hi, read_only=read_only)
+        else:
+            if isinstance(default, list):
+                default = [float(v) for v in default]
+            out[key] = declare(node, name, default, f"{section} value '{key}'", read_only=read_only)
+    return out
+
+
+def declare_robot(node: Node) -> P.RobotParams:
+    """Declare robot.* (defaults: the installed config/robot.yaml) and validate them."""
+    defaults = P.read_ros_parameters(P.config_dir() / "robot.yaml", "robot")
+    try:
+        return P.RobotParams.from_dict(_declare_section(node, "robot", defaults))
+    except P.ParameterError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def declare_surface(node: Node, default_surface: str = "linoleum") -> P.SurfaceParams:
+    """Declare surface.* (defaults: config/surfaces/linoleum.yaml) and validate them."""
+    defaults = P.read_ros_parameters(P.surface_path(default_surface), "surface")
+    try:
+        return P.SurfaceParams.from_dict(_declare_section(node, "surface", defaults))
+    except P.ParameterError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def reject_runtime_changes_outside(node: Node, validators: dict):
+    """Reject a run-time parameter change that a validator refuses; the old value stays.
+
+    validators: name -> callable(value) raising ValueError with the reason.
+    """
+    def on_set(params):
+        for p in params:
+            check = validators.get(p.name)
+            if check is None:
+                continue
+            try:
+                check(p.value)
+            except (ValueError, TypeError) as exc:
+                return SetParametersResult(successful=False, reason=f"parameter '{p.name}': {exc}")
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(on_set)
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus on /diagnostics at 1 Hz: rate, counters, last error."""
+
+    def __init__(self, node: Node, name: str, period: float = 1.0):
+        self._node = node
+        self._name = f"{node.get_name()}: {name}"
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.counters: dict[str, int] = {}
+        self.values: dict[str, float] = {}
+        self.last_error = ""
+        self._ticks = 0
+        self._t0 = time.monotonic()
+        node.create_timer(period, self._publish)
+
+    def tick(self):
+        """Count one main-loop iteration (for the rate)."""
+        self._ticks += 1
+
+    def count(self, key: str, n: int = 1):
+        self.counters[key] = self.counters.get(key, 0) + n
+
+    def error(self, message: str, key: str = "errors"):
+        """Record an error: counted, kept as last_error, throttled to the log."""
+        self.count(key)
+        self.last_error = message
+        self._node.get_logger().warn(message, throttle_duration_sec=1.0)
+
+    def _publish(self):
+        now = time.monotonic()
+        rate = self._ticks / max(now - self._t0, 1e-9)
+        self._ticks, self._t0 = 0, now
+        st = DiagnosticStatus(name=self._name, hardware_id="rhex15")
+        rejected = sum(v for k, v in self.counters.items() if k.startswith("rejected"))
+        st.level = DiagnosticStatus.WARN if (self.last_error or rejected) else DiagnosticStatus.OK
+        st.message = self.last_error or "ok"
+        st.values = [KeyValue(key="rate_hz", value=f"{rate:.1f}")]
+        st.values += [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
+        st.values += [KeyValue(key=k, value=f"{v:.6g}") for k, v in sorted(self.values.items())]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        self._pub.publish(msg)
+
+
+def make_executor():
+    """The executor measured to keep 500 Hz in Python (docs: TOOLCHAIN.md)."""
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
+
+
+def spin(executor, should_stop=lambda: False):
+    """Spin in short slices (EventsExecutor needs a timeout) until shutdown."""
+    while rclpy.ok() and not should_stop():
+        executor.spin_once(timeout_sec=0.1)
+
+
+def main_for(node_class, args=None) -> int:
+    """Standard main(): init, build the node, spin; quiet on Ctrl-C; exit 2 on bad parameters."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        executor = make_executor()
+        executor.add_node(node)
+        spin(executor)
+    except StartupError as exc:
+        print(f"[{node_class.__name__}] cannot start: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return 0

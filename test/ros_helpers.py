@@ -1,0 +1,28 @@
+"""Helpers for tests that talk to nodes over DDS (rclpy)."""
+import time
+
+import rclpy
+
+
+def spin_until(executor, predicate, timeout=10.0, step=0.01):
+    """Spin until predicate() is true or timeout [s] elapses; returns predicate()."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=step)
+    return predicate()
+
+
+class RosContext:
+    """An rclpy context for one test: init on enter, shutdown on exit."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+
+    def __enter__(self):
+        rclpy.init(context=self.context)
+        return self.context
+
+    def __exit__(self, *exc):
+        self.context.try_shutdown()

@@ -1,0 +1,67 @@
+"""An installed executable runs as its own process and talks to the test over DDS."""
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from ament_index_python.packages import get_package_prefix
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import BatteryState, JointState
+
+from rhex_flip.model.motor import duty_from_torque
+from rhex_flip.model.params import load_robot
+from rhex_flip_msgs.msg import HipTorque, MotorDuty
+from ros_helpers import RosContext, spin_until
+
+
+def start_executable(name, *ros_args):
+    exe = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / name
+    return subprocess.Popen([str(exe), "--ros-args", *ros_args], env=dict(os.environ),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_duty_mapper_process_answers_a_torque_command_with_eq17_duty():
+    proc = start_executable("duty_mapper")
+    got = []
+    try:
+        with RosContext() as ctx:
+            node = rclpy.create_node("tester", context=ctx)
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            node.create_subscription(MotorDuty, "motor/duty", got.append, 10)
+            p_tau = node.create_publisher(HipTorque, "rhex/hip_torque", 10)
+            p_js = node.create_publisher(JointState, "joint_states", 10)
+            p_bat = node.create_publisher(BatteryState, "battery", 10)
+            tau = np.array([0.5, -0.5, 1.0, -1.0, 2.0, -2.0])
+            speed = np.array([1.0, -1.0, 2.0, -2.0, 3.0, -3.0])
+
+            def send():
+                p_bat.publish(BatteryState(voltage=23.5))
+                p_js.publish(JointState(name=[f"hip{i}" for i in range(6)], position=[0.0] * 6,
+                                        velocity=speed.tolist(), effort=[0.0] * 6))
+                msg = HipTorque(motor_torque=tau)
+                msg.header.stamp.sec = 77
+                p_tau.publish(msg)
+                return any(m.header.stamp.sec == 77 and np.any(m.duty) for m in got)
+
+            assert spin_until(ex, send, timeout=20.0), proc.stdout.read() if proc.poll() is not None else ""
+            answer = next(m for m in got if m.header.stamp.sec == 77 and np.any(m.duty))
+            np.testing.assert_allclose(answer.duty, duty_from_torque(load_robot(), tau, speed, 23.5), rtol=1e-12)
+            # The watchdog: once commands stop, the node sends zero duty within its timeout.
+            n = len(got)
+            t0 = time.monotonic()
+            assert spin_until(ex, lambda: len(got) > n and not np.any(got[-1].duty), timeout=5.0)
+            assert time.monotonic() - t0 < 1.0
+            node.destroy_node()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_duty_mapper_refuses_to_start_with_out_of_range_parameter():
+    proc = start_executable("duty_mapper", "-p", "command_timeout:=3.0")
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert "command_timeout" in out and "0.001" in out and "0.5" in out
