@@ -45,7 +45,7 @@ if [ "$MODE" = wheels ]; then
   # --- 2. fixups: the wheels' CMake exports name build-machine paths --------
   py_inc=$(python -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
   np_inc=$(python -c 'import numpy; print(numpy.get_include())')
-  grep -lE '/opt/python/cp[0-9]+-cp[0-9]+' "$VENV"/share/*/cmake/*.cmake 2>/dev/null | while read -r f; do
+  { grep -lE '/opt/python/cp[0-9]+-cp[0-9]+' "$VENV"/share/*/cmake/*.cmake 2>/dev/null || true; } | while read -r f; do
     sed -i -E \
       -e "s#/opt/python/cp[0-9]+-cp[0-9]+/lib/python[0-9.]+/site-packages/numpy/_core/include#$np_inc#g" \
       -e "s#/opt/python/cp[0-9]+-cp[0-9]+/include/python[0-9.]+#$py_inc#g" "$f"
