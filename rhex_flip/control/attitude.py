@@ -1,0 +1,147 @@
+"""Attitude estimator: gyro quaternion integration with kinematic pitch resets.
+
+The paper integrates the three-axis gyro as a unit quaternion (singularity
+free at any orientation) and resets the orientation from leg kinematics after
+each collision. An accelerometer correction is deliberately not used during
+motion: under the flip's centripetal accelerations it would corrupt the
+estimate (the imu_tools lesson). The accelerometer only (i) detects rest, where
+it aligns the tilt and lets the gyro bias be learnt, and (ii) detects impacts.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import quaternion as quat
+
+GRAVITY = 9.80665
+WORLD_Y = np.array([0.0, 1.0, 0.0])
+
+
+@dataclass(frozen=True)
+class AttitudeConfig:
+    """Tuning of the estimator; units in the names' comments."""
+
+    rest_gyro: float = 0.05          # [rad/s] gyro within this of its 0.1 s mean (with accel ~ g) counts as rest
+    rest_accel: float = 0.5          # [m/s^2] accel within this of g and of its 0.1 s mean counts as rest
+    rest_time: float = 0.2           # [s] continuous rest before bias learning / tilt alignment
+    bias_time_constant: float = 1.0  # [s] low-pass time constant of the bias estimate at rest
+    accel_cutoff: float = 20.0       # [Hz] cut-off of the pitch-acceleration differentiator
+    impact_accel: float = 25.0       # [m/s^2] |accel| above this marks a collision
+    reset_window: float = 0.25       # [rad] a kinematic pitch this far from the estimate is refused
+    reset_hold: float = 0.05         # [s] after an impact, resets are applied for this long
+
+
+@dataclass
+class AttitudeEstimate:
+    """What one update produces (the paper's alpha in its convention)."""
+
+    q: np.ndarray          # [w, x, y, z] base_link -> world
+    pitch: float           # [rad] alpha
+    pitch_rate: float      # [rad/s]
+    pitch_acceleration: float  # [rad/s^2], filtered
+    bias: np.ndarray       # [rad/s] gyro bias estimate
+    at_rest: bool
+    kinematic_reset: bool
+
+
+class AttitudeEstimator:
+    """Integrates gyro samples; call update() at the IMU rate."""
+
+    def __init__(self, config: AttitudeConfig = AttitudeConfig(), q0=None, bias0=None):
+        self.cfg = config
+        self.q = quat.normalized(q0) if q0 is not None else np.array([1.0, 0.0, 0.0, 0.0])
+        self.bias = np.zeros(3) if bias0 is None else np.asarray(bias0, float).copy()
+        self._rest_for = 0.0
+        self._gyro_lp = self._accel_lp = None
+        self._aligned = q0 is not None
+        self._prev_rate = None
+        self._accel_f = 0.0
+        self._since_impact = math.inf
+        self.resets = 0
+        self.impacts = 0
+
+    def _is_still(self, gyro, accel, dt) -> bool:
+        """Rest: gravity-sized accel and both signals steady around their short-term means.
+
+        Steadiness rather than |gyro - bias| so that an unknown initial bias does
+        not hide the rest it is learnt in.
+        """
+        k = dt / (0.1 + dt)
+        if self._gyro_lp is None:
+            self._gyro_lp, self._accel_lp = gyro.copy(), accel.copy()
+        self._gyro_lp += k * (gyro - self._gyro_lp)
+        self._accel_lp += k * (accel - self._accel_lp)
+        return (np.linalg.norm(gyro - self._gyro_lp) < self.cfg.rest_gyro
+                and np.linalg.norm(accel - self._accel_lp) < self.cfg.rest_accel
+                and abs(np.linalg.norm(accel) - GRAVITY) < self.cfg.rest_accel)
+
+    def update(self, gyro, accel, dt: float, kinematic_pitch: float | None = None) -> AttitudeEstimate:
+        """One IMU sample (body-frame rad/s and m/s^2, REP-145 raw) taken dt after the last.
+
+        kinematic_pitch: alpha implied by the leg angles when the tail and a toe
+        touch the ground (None when unknown); applied only right after an impact
+        or at rest, and only within reset_window of the estimate.
+        """
+        gyro = np.asarray(gyro, dtype=float)
+        accel = np.asarray(accel, dtype=float)
+        if gyro.shape != (3,) or accel.shape != (3,) or not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+            raise ValueError("gyro and accel must be 3 finite values each")
+        if not (math.isfinite(dt) and 0.0 < dt < 0.1):
+            raise ValueError(f"dt = {dt} s is outside (0, 0.1)")
+        cfg = self.cfg
+        still = self._is_still(gyro, accel, dt)
+        self._rest_for = self._rest_for + dt if still else 0.0
+        at_rest = self._rest_for >= cfg.rest_time
+        if at_rest:
+            k = dt / (cfg.bias_time_constant + dt)
+            self.bias += k * (gyro - self.bias)
+            self._align_tilt(accel, first=not self._aligned)
+            self._aligned = True
+        omega = gyro - self.bias
+        self.q = quat.normalized(quat.multiply(self.q, quat.exp_rotation(omega, dt)))
+
+        if np.linalg.norm(accel) > cfg.impact_accel:
+            if self._since_impact > cfg.reset_hold:
+                self.impacts += 1
+            self._since_impact = 0.0
+        else:
+            self._since_impact += dt
+        reset = False
+        if kinematic_pitch is not None and math.isfinite(kinematic_pitch) and (at_rest or self._since_impact <= cfg.reset_hold):
+            reset = self.reset_pitch(kinematic_pitch)
+
+        rate = quat.paper_pitch_rate(self.q, omega)
+        if self._prev_rate is not None:
+            raw = (rate - self._prev_rate) / dt
+            a = 1.0 - math.exp(-2.0 * math.pi * cfg.accel_cutoff * dt)
+            self._accel_f += a * (raw - self._accel_f)
+        self._prev_rate = rate
+        return AttitudeEstimate(self.q.copy(), quat.paper_pitch(self.q), rate, self._accel_f,
+                                self.bias.copy(), at_rest, reset)
+
+    def reset_pitch(self, alpha: float) -> bool:
+        """Rotate the estimate about world y so that its pitch becomes alpha (roll, yaw kept)."""
+        delta = alpha - quat.paper_pitch(self.q)
+        delta = math.atan2(math.sin(delta), math.cos(delta))
+        if abs(delta) > self.cfg.reset_window:
+            return False
+        # alpha is counter-clockwise in the x-z plane, i.e. about world -y.
+        self.q = quat.normalized(quat.multiply(quat.from_axis_angle(-WORLD_Y, delta), self.q))
+        self.resets += 1
+        return True
+
+    def _align_tilt(self, accel, first: bool):
+        """At rest the accelerometer reads -gravity in the body frame: align roll and pitch to it."""
+        up_body = accel / np.linalg.norm(accel)
+        if first:
+            self.q = quat.level_with_heading(up_body)
+            return
+        # Afterwards correct gently: a small share of the tilt error per sample.
+        correction = quat.from_two_vectors(quat.rotate(self.q, up_body), (0.0, 0.0, 1.0))
+        angle = 2.0 * math.acos(max(min(correction[0], 1.0), -1.0))
+        if angle > 1e-9:
+            axis = correction[1:] / math.sin(angle / 2.0)
+            self.q = quat.normalized(quat.multiply(quat.from_axis_angle(axis, angle * 0.05), self.q))

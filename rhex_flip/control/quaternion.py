@@ -1,0 +1,116 @@
+"""Unit quaternions [w, x, y, z] for attitude integration (Hamilton convention).
+
+q maps body vectors to the world: v_world = R(q) v_body.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def multiply(a, b) -> np.ndarray:
+    """Hamilton product a * b."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
+
+
+def from_axis_angle(axis, angle: float) -> np.ndarray:
+    """Rotation by angle [rad] about a unit axis."""
+    s = math.sin(0.5 * angle)
+    return np.array([math.cos(0.5 * angle), axis[0] * s, axis[1] * s, axis[2] * s])
+
+
+def exp_rotation(omega, dt: float) -> np.ndarray:
+    """The rotation of constant body rate omega [rad/s] over dt, exact (no small-angle cut)."""
+    w = np.asarray(omega, dtype=float)
+    rate = math.sqrt(float(w @ w))
+    if rate * dt < 1e-12:
+        return np.array([1.0, 0.5 * w[0] * dt, 0.5 * w[1] * dt, 0.5 * w[2] * dt])
+    return from_axis_angle(w / rate, rate * dt)
+
+
+def rotate(q, v) -> np.ndarray:
+    """R(q) v."""
+    w, x, y, z = q
+    return np.array([
+        (1 - 2 * (y * y + z * z)) * v[0] + 2 * (x * y - w * z) * v[1] + 2 * (x * z + w * y) * v[2],
+        2 * (x * y + w * z) * v[0] + (1 - 2 * (x * x + z * z)) * v[1] + 2 * (y * z - w * x) * v[2],
+        2 * (x * z - w * y) * v[0] + 2 * (y * z + w * x) * v[1] + (1 - 2 * (x * x + y * y)) * v[2],
+    ])
+
+
+def normalized(q) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    n = math.sqrt(float(q @ q))
+    if not math.isfinite(n) or n < 1e-9:
+        raise ValueError("quaternion has no direction")
+    q = q / n
+    return q if q[0] >= 0 else -q
+
+
+def from_two_vectors(a, b) -> np.ndarray:
+    """The smallest rotation taking unit vector a to unit vector b."""
+    a = np.asarray(a, float) / np.linalg.norm(a)
+    b = np.asarray(b, float) / np.linalg.norm(b)
+    c = float(a @ b)
+    if c < -1 + 1e-12:  # opposite: any perpendicular axis
+        axis = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(axis) < 1e-6:
+            axis = np.cross(a, [0.0, 1.0, 0.0])
+        return from_axis_angle(axis / np.linalg.norm(axis), math.pi)
+    axis = np.cross(a, b)
+    return normalized(np.array([1.0 + c, *axis]))
+
+
+def from_matrix(r) -> np.ndarray:
+    """Quaternion of a rotation matrix (Shepperd's method, stable at every angle)."""
+    r = np.asarray(r, dtype=float)
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+        q = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
+    elif r[1, 1] > r[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+        q = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+        q = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
+    return normalized(q)
+
+
+def level_with_heading(up_body) -> np.ndarray:
+    """The attitude whose world z is up_body and whose nose heads along world +x.
+
+    This fixes the yaw that gravity cannot observe the way docs/CONVENTIONS.md
+    defines the world frame: x is the nose's horizontal direction.
+    """
+    z = np.asarray(up_body, dtype=float)
+    z = z / np.linalg.norm(z)
+    x = np.array([1.0, 0.0, 0.0]) - z[0] * z
+    if np.linalg.norm(x) < 1e-6:  # nose vertical: heading from the body's top instead
+        x = np.array([0.0, 0.0, 1.0]) - z[2] * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return from_matrix(np.vstack([x, y, z]))
+
+
+def paper_pitch(q) -> float:
+    """The paper's alpha: the nose direction's angle above the horizontal in the x-z plane."""
+    n = rotate(q, (1.0, 0.0, 0.0))
+    return math.atan2(n[2], n[0])
+
+
+def paper_pitch_rate(q, omega_body) -> float:
+    """d(alpha)/dt for body rate omega_body: exact, from n_dot = omega_world x n."""
+    n = rotate(q, (1.0, 0.0, 0.0))
+    nd = np.cross(rotate(q, omega_body), n)
+    den = n[0] * n[0] + n[2] * n[2]
+    return float((n[0] * nd[2] - n[2] * nd[0]) / den) if den > 1e-12 else 0.0
