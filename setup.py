@@ -18,6 +18,9 @@ def config_files():
 
 # Each node and tool: executable name -> module:function.
 EXECUTABLES = {
+    "rhex_sim": "rhex_flip.nodes.rhex_sim:main",
+    "attitude_estimator": "rhex_flip.nodes.attitude_estimator:main",
+    "toe_stiction_detector": "rhex_flip.nodes.toe_stiction_detector:main",
     "duty_mapper": "rhex_flip.nodes.duty_mapper:main",
 }
 

@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ToeContact.msg"
   "msg/FlipState.msg"
   "msg/BodyState.msg"
+  "srv/ResetSim.srv"
   "action/SelfRight.action"
   DEPENDENCIES std_msgs geometry_msgs builtin_interfaces action_msgs
 )

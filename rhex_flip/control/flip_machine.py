@@ -1,0 +1,330 @@
+"""The hybrid energy-pumping state machine of the paper's Fig. 2 (Sec. II-A, IV-C).
+
+Start -> Pose I -> Pose II -> Thrust I -> Thrust II -> Ascent -> Apex ->
+Descent -> Collision -> Fallback (renewed thrust) -> ... -> Flipped.
+
+The machine decides the phase and, outside the thrust phases, the leg PD
+commands; during a thrust it asks a ThrustPolicy for the pair torques (the
+model-based maximal thrust LP, or the paper's open-loop sweeps). It never
+returns a non-finite torque: a policy failure falls back to a safe PD hold.
+All angles follow docs/CONVENTIONS.md (pitch alpha nose-up; hip angle phi;
+toe angle gamma = 3 pi/2 - alpha - phi; pairs rear, middle, front).
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from rhex_flip.model import kinematics as kin
+from rhex_flip.model.motor import motor_torque_limits
+from rhex_flip.model.params import RobotParams, SurfaceParams
+
+
+class Phase(enum.IntEnum):
+    """Values equal rhex_flip_msgs/FlipState's constants."""
+
+    IDLE = 0
+    START = 1
+    POSE_I = 2
+    POSE_II = 3
+    THRUST_I = 4
+    THRUST_II = 5
+    ASCENT = 6
+    APEX = 7
+    DESCENT = 8
+    COLLISION = 9
+    FALLBACK = 10
+    FLIPPED = 11
+    ABORTED = 12
+
+
+THRUST_PHASES = (Phase.THRUST_I, Phase.THRUST_II, Phase.FALLBACK)
+DONE_PHASES = (Phase.IDLE, Phase.FLIPPED, Phase.ABORTED)
+
+
+@dataclass
+class Measurement:
+    """One control cycle's view of the robot (estimates, not ground truth)."""
+
+    t: float                    # [s]
+    pitch: float                # [rad] alpha
+    pitch_rate: float           # [rad/s]
+    pitch_acceleration: float   # [rad/s^2], filtered
+    hip_angle: np.ndarray       # (6,) [rad] phi, hip order
+    hip_speed: np.ndarray       # (6,) [rad/s]
+    battery_voltage: float      # [V]
+    in_contact: np.ndarray      # (3,) bool, pairs that reach the ground
+    rear_toe_stuck: bool
+
+    def pair_angle(self) -> np.ndarray:
+        """Mean hip angle of each pair (left and right legs move together)."""
+        return kin.wrap(np.arctan2(np.sin(self.hip_angle).reshape(3, 2).sum(1),
+                                   np.cos(self.hip_angle).reshape(3, 2).sum(1)))
+
+    def pair_speed(self) -> np.ndarray:
+        return self.hip_speed.reshape(3, 2).mean(1)
+
+
+@dataclass
+class ThrustCommand:
+    """What a thrust policy returns: pair torques and what the model predicted."""
+
+    pair_torque: np.ndarray               # (3,) [N m]
+    ok: bool = True                       # False: no consistent solution; the machine holds instead
+    status: str = "optimal"
+    contact_model: int = 0                # HipTorque.MODEL_*
+    predicted_pitch_acceleration: float = float("nan")
+    predicted_tail_normal_force: float = float("nan")
+    active_constraints: int = 0           # HipTorque.ACTIVE_* bits
+    solve_time: float = 0.0
+
+
+class ThrustPolicy(Protocol):
+    """Pair torques during a thrust phase, for the legs flagged active."""
+
+    def begin(self, m: Measurement, phase: Phase) -> None: ...
+
+    def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand: ...
+
+
+@dataclass(frozen=True)
+class FlipConfig:
+    """The machine's tuning. Angles in the paper's frame unless named phi."""
+
+    max_thrusts: int = 5
+    kp: float = 20.0                 # [N m/rad] leg PD stiffness per motor
+    kd: float = 0.5                  # [N m s/rad] leg PD damping per motor
+    pose_tolerance: float = 0.08     # [rad] Pose I reached when every leg is this close
+    pose_timeout: float = 1.0        # [s] give up reaching Pose I after this
+    preload_time: float = 0.04       # [s] Pose II: toes pressed into the ground before thrust
+    preload_angle: float = 0.06      # [rad] Pose II target past touch-down
+    impact_gamma_front: float = math.pi / 2  # front toe angle at impact: vertical leg
+    impact_clearance: float = 0.01   # [m] middle and rear toes this far above the ground at impact
+    flip_margin: float = 0.05        # [rad] past the tail-corner tip-over pitch -> FLIPPED
+    rest_rate: float = 0.05          # [rad/s] |pitch rate| below this counts as at rest
+    min_apex_gain: float = 0.005     # [rad] an apex no higher than the last one + this ends the attempt
+    abort_pitch: float = -0.35       # [rad] nose-down beyond this aborts
+
+
+@dataclass
+class Output:
+    """One cycle's command and bookkeeping."""
+
+    phase: Phase
+    motor_torque: np.ndarray          # (6,) [N m]
+    thrust: ThrustCommand | None      # the policy's answer in a thrust phase, else None
+    thrust_count: int
+    max_pitch: float
+    message: str = ""
+
+
+@dataclass
+class _Attempt:
+    t_start: float = 0.0
+    t_phase: float = 0.0
+    thrusts: int = 0
+    max_pitch: float = 0.0
+    last_apex: float = -math.inf
+    message: str = ""
+    pose_i: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+class FlipMachine:
+    """Runs one self-righting attempt at a time; call step() every control cycle."""
+
+    def __init__(self, robot: RobotParams, surface: SurfaceParams, policy: ThrustPolicy,
+                 config: FlipConfig = FlipConfig()):
+        self.robot, self.surface, self.policy, self.cfg = robot, surface, policy, config
+        self.phase = Phase.IDLE
+        self.a = _Attempt()
+        # Tail-corner tip-over: the COM passes over the corner (-d, -h).
+        self.tip_over_pitch = math.pi / 2 - math.atan2(robot.h, robot.d)
+        # Start pose: toes touch the ground with the body flat (sin gamma = h / l).
+        self.touch_gamma = math.asin(min(robot.h / robot.l, 1.0))
+        # Fixed pre-impact pose (Sec. IV-C): front leg vertical when its toe meets the ground.
+        self.impact_pitch = self._front_touch_pitch(config.impact_gamma_front)
+        self.pre_impact_phi = self._pre_impact_targets()
+
+    # -- public --------------------------------------------------------------
+    def start(self, t: float, max_thrusts: int | None = None) -> None:
+        """Begin an attempt (the caller has checked the robot is upside down and at rest)."""
+        if max_thrusts:
+            self.cfg = _replace(self.cfg, max_thrusts=int(max_thrusts))
+        self.a = _Attempt(t_start=t, t_phase=t)
+        self.a.pose_i = kin.hip_angles(0.0, np.full(3, self.touch_gamma))
+        self._enter(Phase.START, t)
+
+    def cancel(self, t: float, why: str = "canceled") -> None:
+        if self.phase not in DONE_PHASES:
+            self.a.message = why
+            self._enter(Phase.ABORTED, t)
+
+    @property
+    def done(self) -> bool:
+        return self.phase in DONE_PHASES
+
+    def step(self, m: Measurement) -> Output:
+        """Advance the machine with one measurement; returns the torques to apply now."""
+        a, cfg = self.a, self.cfg
+        if self.phase not in DONE_PHASES:
+            a.max_pitch = max(a.max_pitch, m.pitch)
+            if m.pitch >= self.tip_over_pitch + cfg.flip_margin:
+                a.message = "flipped"
+                self._enter(Phase.FLIPPED, m.t)
+            elif m.pitch < cfg.abort_pitch:
+                a.message = f"pitch {m.pitch:.2f} rad below the abort limit {cfg.abort_pitch} rad"
+                self._enter(Phase.ABORTED, m.t)
+        handler = getattr(self, f"_on_{self.phase.name.lower()}")
+        torque, thrust = handler(m)
+        torque = self._limit(np.asarray(torque, dtype=float), m)
+        return Output(self.phase, torque, thrust, a.thrusts, a.max_pitch, a.message)
+
+    # -- phases --------------------------------------------------------------
+    def _on_idle(self, m):
+        return np.zeros(6), None
+
+    _on_flipped = _on_idle
+
+    def _on_aborted(self, m):
+        # Safe pose: hold the legs where they are, gently (no thrust).
+        return self._pd(m, np.repeat(m.pair_angle(), 2), gain=0.25), None
+
+    def _on_start(self, m):
+        self._enter(Phase.POSE_I, m.t)
+        return self._on_pose_i(m)
+
+    def _on_pose_i(self, m):
+        target = np.repeat(self.a.pose_i, 2)
+        err = np.abs(kin.wrap(target - m.hip_angle))
+        if np.all(err < self.cfg.pose_tolerance):
+            self._enter(Phase.POSE_II, m.t)
+            return self._on_pose_ii(m)
+        if m.t - self.a.t_phase > self.cfg.pose_timeout:
+            self.a.message = f"Pose I not reached in {self.cfg.pose_timeout} s (max error {err.max():.2f} rad)"
+            self._enter(Phase.ABORTED, m.t)
+        return self._pd(m, target), None
+
+    def _on_pose_ii(self, m):
+        # Press the toes into the ground: the compliant legs take up their slack,
+        # so that the first thrust is not delayed (Sec. V-D).
+        gamma = np.full(3, self.touch_gamma + self.cfg.preload_angle)
+        if m.t - self.a.t_phase >= self.cfg.preload_time:
+            self.a.thrusts += 1
+            self._enter(Phase.THRUST_I, m.t)
+            self.policy.begin(m, Phase.THRUST_I)
+            return self._on_thrust_i(m)
+        return self._pd(m, np.repeat(kin.hip_angles(m.pitch, gamma), 2)), None
+
+    def _on_thrust_i(self, m):
+        if not m.in_contact[2]:
+            self._enter(Phase.THRUST_II, m.t)
+            return self._on_thrust_ii(m)
+        return self._thrust(m, Phase.THRUST_I)
+
+    def _on_thrust_ii(self, m):
+        return self._thrust(m, Phase.THRUST_II)
+
+    _on_fallback = _on_thrust_ii
+
+    def _on_ascent(self, m):
+        if m.pitch_rate <= 0.0:
+            self._enter(Phase.APEX, m.t)
+            return self._on_apex(m)
+        return self._pre_impact_pd(m), None
+
+    def _on_apex(self, m):
+        a = self.a
+        apex = m.pitch
+        if a.thrusts >= self.cfg.max_thrusts:
+            a.message = f"no flip after {a.thrusts} thrusts (max {self.cfg.max_thrusts})"
+            self._enter(Phase.ABORTED, m.t)
+        elif apex <= a.last_apex + self.cfg.min_apex_gain:
+            a.message = f"apex {apex:.3f} rad not above the last {a.last_apex:.3f} rad: thrust balances collision loss"
+            self._enter(Phase.ABORTED, m.t)
+        else:
+            a.last_apex = apex
+            self._enter(Phase.DESCENT, m.t)
+        return self._pre_impact_pd(m), None
+
+    def _on_descent(self, m):
+        # The front legs meet the ground: pitch rate starts rising sharply.
+        if m.in_contact[2] and m.pitch <= self.impact_pitch + 0.1 and m.pitch_acceleration > 0.0:
+            self._enter(Phase.COLLISION, m.t)
+            return self._on_collision(m)
+        if m.pitch_rate > 0.0 and m.pitch < self.impact_pitch + 0.1:
+            self._enter(Phase.COLLISION, m.t)
+        return self._pre_impact_pd(m), None
+
+    def _on_collision(self, m):
+        if m.pitch_rate > 0.0:  # decompression: renewed thrust with middle and rear legs
+            self.a.thrusts += 1
+            self._enter(Phase.FALLBACK, m.t)
+            self.policy.begin(m, Phase.FALLBACK)
+            return self._thrust(m, Phase.FALLBACK)
+        return self._pre_impact_pd(m), None
+
+    # -- helpers -------------------------------------------------------------
+    def _thrust(self, m: Measurement, phase: Phase):
+        if m.pitch_rate < -self.cfg.rest_rate and m.t - self.a.t_phase > 0.1:
+            # The thrust can no longer hold the pitch up: it is over.
+            self._enter(Phase.APEX, m.t)
+            return self._on_apex(m)
+        active = np.asarray(m.in_contact, dtype=bool).copy()
+        if phase == Phase.FALLBACK:
+            active[2] = False  # the vertical front leg takes the impact passively
+        cmd = self.policy.thrust(m, active, phase)
+        if not cmd.ok or not np.all(np.isfinite(cmd.pair_torque)):
+            cmd.ok = False
+            cmd.pair_torque = np.zeros(3)
+            return self._pd(m, np.repeat(m.pair_angle(), 2), gain=0.25), cmd
+        torque = np.repeat(np.asarray(cmd.pair_torque) / 2.0, 2)
+        # Legs that cannot reach the ground swing to the pre-impact pose meanwhile.
+        idle = np.repeat(~active, 2)
+        if idle.any():
+            torque[idle] = self._pre_impact_pd(m)[idle]
+        return torque, cmd
+
+    def _pre_impact_targets(self) -> np.ndarray:
+        """Fixed hip angles for the fall (Sec. IV-C): the front leg vertical at impact, the
+        middle and rear toes just clear of the ground then, ready to thrust on decompression."""
+        p, a = self.robot, self.impact_pitch
+        hip_z = (p.d + np.asarray(p.leg_offsets)) * math.sin(a) + p.h * math.cos(a)
+        gamma = np.arcsin(np.clip((hip_z - self.cfg.impact_clearance) / p.l, 0.0, 1.0))
+        gamma[2] = self.cfg.impact_gamma_front
+        return np.repeat(kin.hip_angles(a, gamma), 2)
+
+    def _pre_impact_pd(self, m):
+        return self._pd(m, self.pre_impact_phi)
+
+    def _pd(self, m: Measurement, target_phi, gain: float = 1.0) -> np.ndarray:
+        err = kin.wrap(np.asarray(target_phi) - m.hip_angle)
+        return gain * (self.cfg.kp * err - self.cfg.kd * m.hip_speed)
+
+    def _front_touch_pitch(self, gamma_front: float) -> float:
+        """Pitch at which the front toe, at angle gamma_front, touches with the tail down."""
+        p = self.robot
+        # (d + d3) sin a + h cos a = l sin(gamma)
+        r = math.hypot(p.d + p.leg_offsets[2], p.h)
+        s = p.l * math.sin(gamma_front) / r
+        return math.asin(max(min(s, 1.0), -1.0)) - math.atan2(p.h, p.d + p.leg_offsets[2])
+
+    def _limit(self, torque: np.ndarray, m: Measurement) -> np.ndarray:
+        """Clamp to the motor limits (14) at the present speed; non-finite -> 0."""
+        if not math.isfinite(m.battery_voltage) or not np.all(np.isfinite(m.hip_speed)):
+            return np.zeros(6)
+        torque = np.where(np.isfinite(torque), torque, 0.0)
+        lo, hi = motor_torque_limits(self.robot, m.hip_speed, m.battery_voltage)
+        return np.clip(torque, lo, hi)
+
+    def _enter(self, phase: Phase, t: float) -> None:
+        self.phase = phase
+        self.a.t_phase = t
+
+
+def _replace(cfg: FlipConfig, **kw) -> FlipConfig:
+    from dataclasses import replace
+    return replace(cfg, **kw)

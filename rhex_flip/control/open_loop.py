@@ -1,0 +1,45 @@
+"""The paper's first-generation flipping controller (Sec. II-A, V-F), the baseline.
+
+Open loop at the task level: each thrust, the legs track constant-velocity
+sweeps with local PD loops; a thrust ends at the (crudely detected) maximum
+pitch, which the state machine handles. No model, no tail-contact constraint.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rhex_flip.model import kinematics as kin
+
+from .flip_machine import Measurement, Phase, ThrustCommand
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    speed: float = 6.0     # [rad/s] sweep rate of the leg angle (toes pushed backward: phi decreasing)
+    angle: float = 2.0     # [rad] sweep length, after which the reference holds
+    kp: float = 20.0       # [N m/rad] per motor
+    kd: float = 0.5        # [N m s/rad] per motor
+
+
+class OpenLoopSweep:
+    """ThrustPolicy: PD tracking of phi_ref(t) = phi_0 - speed t for the legs in contact."""
+
+    def __init__(self, config: SweepConfig = SweepConfig()):
+        self.cfg = config
+        self._phi0 = np.zeros(3)
+        self._t0 = 0.0
+
+    def begin(self, m: Measurement, phase: Phase) -> None:
+        self._phi0 = m.pair_angle()
+        self._t0 = m.t
+
+    def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand:
+        c = self.cfg
+        elapsed = min(m.t - self._t0, c.angle / c.speed)
+        moving = (m.t - self._t0) < c.angle / c.speed
+        ref = self._phi0 - c.speed * elapsed
+        err = kin.wrap(ref - m.pair_angle())
+        per_motor = c.kp * err + c.kd * ((-c.speed if moving else 0.0) - m.pair_speed())
+        return ThrustCommand(pair_torque=np.where(active, 2.0 * per_motor, 0.0), status="open_loop")

@@ -1,0 +1,122 @@
+"""attitude_estimator: imu/data_raw + joint_states -> imu/data, rhex/attitude.
+
+A thin shell over rhex_flip.control.attitude (REP-145 topic contract, as
+imu_tools): integrates each raw IMU sample's gyro, resets pitch from the leg
+kinematics after collisions (joint_states + rhex_flip.model.kinematics).
+"""
+import math
+
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState
+
+from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
+from rhex_flip.model import kinematics as kin
+from rhex_flip.nodes.base import Diagnostics, declare, declare_robot, main_for
+from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
+from rhex_flip.nodes.stamp_sync import StampSync
+from rhex_flip_msgs.msg import Attitude
+
+NOMINAL_DT = 0.002
+
+
+class AttitudeEstimatorNode(Node):
+    def __init__(self):
+        super().__init__("attitude_estimator")
+        self.robot = declare_robot(self)
+        d = AttitudeConfig()
+        cfg = AttitudeConfig(
+            rest_gyro=declare(self, "rest_gyro", d.rest_gyro, "[rad/s] gyro steadiness that counts as rest; "
+                              "too high learns motion into the bias", 1e-4, 1.0),
+            rest_accel=declare(self, "rest_accel", d.rest_accel, "[m/s^2] accel steadiness that counts as rest", 1e-3, 5.0),
+            rest_time=declare(self, "rest_time", d.rest_time, "[s] rest before the bias is learnt", 0.0, 10.0),
+            bias_time_constant=declare(self, "bias_time_constant", d.bias_time_constant,
+                                       "[s] gyro bias low-pass time constant at rest", 0.01, 100.0),
+            accel_cutoff=declare(self, "accel_cutoff", d.accel_cutoff,
+                                 "[Hz] pitch acceleration filter cut-off; the stiction detector reads it", 1.0, 200.0),
+            impact_accel=declare(self, "impact_accel", d.impact_accel,
+                                 "[m/s^2] accelerometer norm that marks a collision", 10.0, 500.0),
+            reset_window=declare(self, "reset_window", d.reset_window,
+                                 "[rad] kinematic pitch farther than this from the estimate is refused", 0.0, 1.0),
+            reset_hold=declare(self, "reset_hold", d.reset_hold, "[s] resets allowed this long after an impact", 0.0, 1.0),
+        )
+        self.gyro_noise = declare(self, "gyro_noise_density", 0.005,
+                                  "[rad/s/sqrt(Hz)] gyro noise, for the published covariances", 0.0, 1.0)
+        self.frame = declare(self, "world_frame", "odom", "frame of the published orientation")
+        self.est = AttitudeEstimator(cfg)
+        self.diag = Diagnostics(self, "attitude")
+        self.pub_imu = self.create_publisher(Imu, "imu/data", 10)
+        self.pub_att = self.create_publisher(Attitude, "rhex/attitude", 10)
+        self.sync = StampSync("imu", ["joints"], self.on_sample)
+        self.create_subscription(Imu, "imu/data_raw", lambda m: self.sync.put("imu", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+        self.create_subscription(JointState, "joint_states",
+                                 lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+        self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._last_ns = None
+
+    def kinematic_pitch(self, joints) -> float | None:
+        """Pitch with the tail and the highest-propping toe on the ground (None if unknown)."""
+        if joints is None or len(joints.position) != 6 or not np.all(np.isfinite(joints.position)):
+            return None
+        phi = np.asarray(joints.position).reshape(3, 2)
+        pair = np.arctan2(np.sin(phi).sum(1), np.cos(phi).sum(1))
+        pitches = [kin.pitch_from_leg(self.robot, i, float(pair[i])) for i in range(3)]
+        pitches = [p for p in pitches if p is not None]
+        return max(pitches) if pitches else None
+
+    def on_sample(self, msgs, exact):
+        imu = msgs["imu"]
+        t = stamp_ns(imu.header.stamp)
+        if self._last_ns is not None and t <= self._last_ns:
+            self.diag.error(f"IMU stamp {t} ns not after the last {self._last_ns} ns: sample dropped",
+                            "rejected_out_of_order")
+            return
+        dt = NOMINAL_DT if self._last_ns is None else (t - self._last_ns) * 1e-9
+        if dt > 0.05:
+            self.diag.error(f"IMU gap of {dt:.3f} s: integrating one nominal period", "gaps")
+            dt = NOMINAL_DT
+        g, a = imu.angular_velocity, imu.linear_acceleration
+        try:
+            e = self.est.update((g.x, g.y, g.z), (a.x, a.y, a.z), dt, self.kinematic_pitch(msgs["joints"]))
+        except ValueError as exc:
+            self.diag.error(f"IMU sample rejected: {exc}", "rejected_imu")
+            return
+        self._last_ns = t
+        self.diag.tick()
+        self.diag.counters.update(resets=self.est.resets, impacts=self.est.impacts, inexact_sync=self.sync.inexact)
+        self.publish(imu, e)
+
+    def publish(self, raw: Imu, e):
+        w, x, y, z = e.q
+        out = Imu()
+        out.header.stamp = raw.header.stamp
+        out.header.frame_id = raw.header.frame_id
+        out.orientation.x, out.orientation.y, out.orientation.z, out.orientation.w = x, y, z, w
+        # Orientation variance: gyro random walk over ~1 s since the last reset, floor 1e-4 rad^2.
+        var_o = max(1e-4, self.gyro_noise ** 2 * 1.0)
+        out.orientation_covariance = [var_o, 0.0, 0.0, 0.0, var_o, 0.0, 0.0, 0.0, var_o]
+        out.angular_velocity.x = raw.angular_velocity.x - e.bias[0]
+        out.angular_velocity.y = raw.angular_velocity.y - e.bias[1]
+        out.angular_velocity.z = raw.angular_velocity.z - e.bias[2]
+        var_w = self.gyro_noise ** 2 / (2 * NOMINAL_DT)
+        out.angular_velocity_covariance = [var_w, 0.0, 0.0, 0.0, var_w, 0.0, 0.0, 0.0, var_w]
+        out.linear_acceleration = raw.linear_acceleration
+        out.linear_acceleration_covariance = raw.linear_acceleration_covariance
+        self.pub_imu.publish(out)
+        att = Attitude(pitch=e.pitch, pitch_rate=e.pitch_rate, pitch_acceleration=e.pitch_acceleration,
+                       kinematic_reset=e.kinematic_reset)
+        att.header.stamp = raw.header.stamp
+        att.header.frame_id = self.frame
+        att.orientation = out.orientation
+        att.gyro_bias.x, att.gyro_bias.y, att.gyro_bias.z = (float(v) for v in e.bias)
+        self.pub_att.publish(att)
+
+
+def main(args=None):
+    raise SystemExit(main_for(AttitudeEstimatorNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,215 @@
+"""rhex_sim: the simulated RHex 1.5 hardware (rhex_flip.sim on MuJoCo) as a ROS node.
+
+Publishes imu/data_raw (REP-145), joint_states, battery, rhex/ground_truth and
+/clock; subscribes motor/duty. clock_mode 'lockstep' publishes a sample,
+waits for the duty that answers it (same stamp), then steps: deterministic on
+a loaded machine. 'realtime' steps on the wall clock at the control rate.
+Either way a duty older than watchdog_timeout (node clock) acts as zero, and
+the duty computed from a sample acts one period later, as on the robot.
+"""
+import math
+from pathlib import Path
+
+import numpy as np
+import rclpy  # noqa: F401
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import BatteryState, Imu, JointState
+
+from rhex_flip.model.params import ParameterError, config_dir, read_ros_parameters
+from rhex_flip.nodes.base import Diagnostics, StartupError, declare, declare_robot, declare_surface, main_for
+from rhex_flip.nodes.clock_utils import stamp_ns
+from rhex_flip.sim import physical
+from rhex_flip.sim.duty_latch import DutyLatch
+from rhex_flip.sim.sim_params import SimParams
+from rhex_flip.sim.simulator import Pose, Simulator
+from rhex_flip_msgs.msg import BodyState, MotorDuty
+from rhex_flip_msgs.srv import ResetSim
+
+HIP_JOINTS = [f"hip_{n}" for n in physical.HIP_NAMES]
+
+
+def declare_sim_params(node: Node) -> SimParams:
+    """sim.* from sim_params_file (default: the installed config/sim.yaml), each overridable as a node parameter."""
+    path = declare(node, "sim_params_file", str(config_dir() / "sim.yaml"),
+                   "YAML (ros__parameters, section sim:) with the sim's settings and plant overrides")
+    try:
+        values = read_ros_parameters(Path(path), "sim")
+    except ParameterError as exc:
+        raise StartupError(str(exc)) from None
+    out = dict(values)
+    for key, default in values.items():
+        if key == "override" or isinstance(default, dict):
+            continue
+        if isinstance(default, list):
+            default = [float(v) for v in default]
+        out[key] = declare(node, f"sim.{key}", default, f"simulator setting '{key}' (see config/sim.yaml)")
+    try:
+        return SimParams.from_dict(out)
+    except ParameterError as exc:
+        raise StartupError(str(exc)) from None
+
+
+class RhexSimNode(Node):
+    def __init__(self):
+        super().__init__("rhex_sim")
+        robot = declare_robot(self)
+        surface = declare_surface(self)
+        sim_params = declare_sim_params(self)
+        self.seed = declare(self, "seed", 1, "seed of every noise stream (same seed: identical run)", 0, 2**31 - 1)
+        self.mode = declare(self, "clock_mode", "lockstep", "'lockstep' (sim time, waits for each answer) or 'realtime'")
+        if self.mode not in ("lockstep", "realtime"):
+            raise StartupError(f"parameter 'clock_mode' = {self.mode!r} must be 'lockstep' or 'realtime'")
+        timeout = declare(self, "watchdog_timeout", 0.02, "[s] a duty older than this acts as zero", 0.001, 1.0)
+        self.answer_timeout = declare(self, "lockstep_answer_timeout", 0.2,
+                                      "[s] wall time to wait for an answer before stepping without one", 0.001, 10.0)
+        self.battery_period = declare(self, "battery_period", 0.02, "[s] battery state publication period", 0.002, 10.0)
+        self.frame = declare(self, "world_frame", "odom", "frame of the ground truth")
+        self.imu_frame = declare(self, "imu_frame", "imu_link", "frame of the IMU samples (aligned with base_link)")
+        try:
+            self.sim = Simulator(robot, sim_params, surface, seed=self.seed)
+        except (ParameterError, ValueError) as exc:
+            raise StartupError(str(exc)) from None
+        self._args = (robot, sim_params, surface)
+        self.period = sim_params.control_period
+        self.latch = DutyLatch(timeout, delay_steps=1 if self.mode == "lockstep" else 0)
+        self.diag = Diagnostics(self, "simulated hardware")
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos)
+        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", qos)
+        self.pub_js = self.create_publisher(JointState, "joint_states", qos)
+        self.pub_bat = self.create_publisher(BatteryState, "battery", qos)
+        self.pub_truth = self.create_publisher(BodyState, "rhex/ground_truth", qos)
+        self.create_subscription(MotorDuty, "motor/duty", self.on_duty, qos)
+        self.create_service(ResetSim, "rhex_sim/reset", self.on_reset)
+        self._t0_ns = self.get_clock().now().nanoseconds if self.mode == "realtime" else 0
+        self._answered = True
+        self._ever_answered = False
+        self._last_battery = -math.inf
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._published_wall = 0
+        if self.mode == "lockstep":
+            self.create_timer(0.01, self.on_lockstep_timeout, clock=self._wall)
+            self.publish_sample()
+        else:
+            self.create_timer(self.period, self.on_realtime_tick, clock=self._wall)
+
+    # -- time ------------------------------------------------------------------
+    def stamp_of(self, t_sim: float) -> int:
+        return self._t0_ns + int(round(t_sim * 1e9))
+
+    def now_s(self) -> float:
+        """The node's clock in sim seconds (lockstep: sim time; realtime: wall time since start)."""
+        if self.mode == "lockstep":
+            return self.sim.time
+        return (self.get_clock().now().nanoseconds - self._t0_ns) * 1e-9
+
+    # -- duty in -----------------------------------------------------------------
+    def on_duty(self, msg: MotorDuty):
+        duty = np.asarray(msg.duty, dtype=float)
+        bad = ~(np.abs(duty) <= 1.0) if duty.shape == (6,) else np.ones(6, bool)
+        if bad.any():
+            self.diag.error(f"duty {list(np.round(duty, 3))} has NaN, Inf or |d| > 1: those motors get zero torque",
+                            "rejected_duty")
+        self.latch.receive(duty, self.now_s())
+        if self.mode == "lockstep" and not self._answered and stamp_ns(msg.header.stamp) == self.stamp_of(self.sim.time):
+            self._answered = self._ever_answered = True
+            self.advance()
+
+    def on_lockstep_timeout(self):
+        waited = (self._wall.now().nanoseconds - self._published_wall) * 1e-9
+        if self._answered or waited < self.answer_timeout:
+            return
+        if not self._ever_answered:  # the controller graph is not up yet: offer the sample again
+            self.publish_sample()
+            return
+        self.diag.count("unanswered_samples")
+        self.advance()
+
+    def on_realtime_tick(self):
+        self.advance()
+
+    # -- physics -------------------------------------------------------------------
+    def advance(self):
+        duty = self.latch.for_next_step(self.now_s())
+        self.sim.step(duty)
+        self.diag.counters["watchdog_trips"] = self.latch.watchdog_trips
+        self.diag.counters["rejected_motor_commands"] = self.sim.rejections.total
+        self.publish_sample()
+
+    def publish_sample(self):
+        s = self.sim.sample()
+        ns = self.stamp_of(s.t) if self.mode == "lockstep" else self.get_clock().now().nanoseconds
+        stamp = rclpy.time.Time(nanoseconds=ns).to_msg()
+        if self.mode == "lockstep":
+            self.pub_clock.publish(ClockMsg(clock=stamp))
+        js = JointState(name=HIP_JOINTS, position=s.hip_angle.tolist(), velocity=s.hip_velocity.tolist(),
+                        effort=s.hip_torque.tolist())
+        js.header.stamp = stamp
+        self.pub_js.publish(js)
+        imu = Imu()
+        imu.header.stamp, imu.header.frame_id = stamp, self.imu_frame
+        imu.orientation_covariance[0] = -1.0  # REP-145: no orientation in a raw IMU message
+        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (float(v) for v in s.gyro)
+        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (float(v) for v in s.accel)
+        sp = self.sim.sim_params
+        gv, av = sp.gyro_noise_density ** 2 / (2 * self.period), sp.accel_noise_density ** 2 / (2 * self.period)
+        imu.angular_velocity_covariance = [gv, 0.0, 0.0, 0.0, gv, 0.0, 0.0, 0.0, gv]
+        imu.linear_acceleration_covariance = [av, 0.0, 0.0, 0.0, av, 0.0, 0.0, 0.0, av]
+        self.pub_imu.publish(imu)
+        if s.t - self._last_battery >= self.battery_period - 1e-9 or s.t < self._last_battery:
+            self._last_battery = s.t
+            bat = BatteryState(voltage=float(s.battery_voltage), present=True,
+                               power_supply_technology=BatteryState.POWER_SUPPLY_TECHNOLOGY_NIMH)
+            bat.header.stamp = stamp
+            self.pub_bat.publish(bat)
+        self.pub_truth.publish(self.body_state(s, stamp))
+        self._answered = False
+        self._published_wall = self._wall.now().nanoseconds
+        self.diag.tick()
+
+    def body_state(self, s, stamp) -> BodyState:
+        g = s.truth
+        msg = BodyState(pitch=float(g.alpha), pitch_rate=float(g.alpha_dot),
+                        tail_normal_force=float(g.tail_normal_force), tail_contact=bool(g.tail_normal_force > 0.0),
+                        toe_contact=[bool(v) for v in g.pair_contact], toe_stuck=[bool(v) for v in g.pair_stuck],
+                        energy=float(getattr(g, "energy", 0.0)))
+        msg.header.stamp, msg.header.frame_id = stamp, self.frame
+        msg.position.x, msg.position.y, msg.position.z = (float(v) for v in g.position)
+        msg.velocity.x, msg.velocity.y, msg.velocity.z = (float(v) for v in g.velocity)
+        w = g.angular_velocity
+        msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (float(v) for v in w)
+        slip = np.where(g.toe_contact, getattr(g, "toe_slip_velocity", g.toe_slip_speed), np.nan).reshape(3, 2)
+        msg.toe_slip_velocity = [float(np.nanmean(r)) if np.any(np.isfinite(r)) else 0.0 for r in slip]
+        return msg
+
+    # -- reset service -----------------------------------------------------------------
+    def on_reset(self, req: ResetSim.Request, res: ResetSim.Response):
+        self._last_stamp_ns = self.stamp_of(self.sim.time)
+        try:
+            if req.seed:
+                self.sim = Simulator(*self._args, seed=int(req.seed))
+            hips = list(req.hip_angles) or None
+            self.sim.reset(Pose(hip_angles=hips, alpha=req.pitch, x=req.x), settle=not req.no_settle)
+        except (ValueError, ParameterError) as exc:
+            res.success, res.message = False, str(exc)
+            return res
+        self.latch.clear()
+        # Stamps stay monotonic across resets: sim time restarts at 0 after this offset.
+        self._t0_ns = (self.get_clock().now().nanoseconds if self.mode == "realtime"
+                       else self._last_stamp_ns + int(round(self.period * 1e9)))
+        self._last_battery = -math.inf
+        self._ever_answered = False
+        self.publish_sample()
+        res.success, res.message, res.time = True, "reset", self.sim.time
+        return res
+
+
+def main(args=None):
+    raise SystemExit(main_for(RhexSimNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""Pairs messages of several topics by header stamp (no rclpy: testable alone).
+
+The suite's loop is a chain (IMU + joint states -> attitude -> contacts ->
+torque -> duty) across processes, and DDS does not order messages across
+topics. A node therefore handles sample k only once every input holding
+stamp k has arrived: deterministic in lockstep simulation. On the robot, or
+when an input is lost, it falls back to the newest message after max_wait.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Callable
+
+
+class StampSync:
+    """Calls on_ready({name: msg}) once per stamp of the primary input."""
+
+    def __init__(self, primary: str, secondaries: list[str], on_ready: Callable[[dict, bool], None],
+                 max_wait_ns: int = 5_000_000, depth: int = 8):
+        self.primary = primary
+        self.secondaries = list(secondaries)
+        self.on_ready = on_ready
+        self.max_wait_ns = max_wait_ns
+        self._buf = {n: deque(maxlen=depth) for n in self.secondaries}
+        self._pending = None          # (stamp, msg, arrival time)
+        self.inexact = 0              # samples handled with a non-matching secondary
+
+    def put(self, name: str, stamp_ns: int, msg, now_ns: int) -> None:
+        if name == self.primary:
+            if self._pending is not None:  # a newer primary supersedes a stuck one
+                self._fire(force=True)
+            self._pending = (stamp_ns, msg, now_ns)
+        else:
+            self._buf[name].append((stamp_ns, msg))
+        self._try()
+
+    def poll(self, now_ns: int) -> None:
+        """Call from a wall-clock timer: handles a sample whose inputs did not all come."""
+        if self._pending is not None and now_ns - self._pending[2] > self.max_wait_ns:
+            self._fire(force=True)
+
+    def _match(self, name: str, stamp: int):
+        buf = self._buf[name]
+        for s, m in reversed(buf):
+            if s == stamp:
+                return m, True
+        if buf and buf[-1][0] > stamp:  # the matching one was lost: newer data exists
+            return buf[-1][1], False
+        return None, False
+
+    def _try(self) -> None:
+        if self._pending is None:
+            return
+        stamp = self._pending[0]
+        for n in self.secondaries:
+            m, _ = self._match(n, stamp)
+            if m is None:
+                return
+        self._fire(force=False)
+
+    def _fire(self, force: bool) -> None:
+        stamp, msg, _ = self._pending
+        self._pending = None
+        out, exact = {self.primary: msg}, True
+        for n in self.secondaries:
+            m, ok = self._match(n, stamp)
+            if m is None and self._buf[n]:
+                m, ok = self._buf[n][-1][1], False
+            out[n] = m
+            exact = exact and ok
+        if not exact:
+            self.inexact += 1
+        self.on_ready(out, exact)
