@@ -69,9 +69,18 @@ def test_pitch_error_stays_small_through_a_noisy_flip_profile():
     assert worst < 0.02
 
 
+def test_no_kinematic_reset_from_thrust_vibration():
+    est = AttitudeEstimator(AttitudeConfig(reset_window=0.2), q0=UPSIDE_DOWN)
+    g, _ = imu_samples(UPSIDE_DOWN, (0, -3.0, 0))  # pitching up fast, IMU shaken hard
+    for _ in range(50):
+        e = est.update(g, np.array([0.0, 0.0, 60.0]), DT, kinematic_pitch=0.1)
+        assert not e.kinematic_reset
+    assert est.impacts == 0
+
+
 def test_kinematic_reset_only_after_impact_and_within_window():
     est = AttitudeEstimator(AttitudeConfig(reset_window=0.2), q0=UPSIDE_DOWN)
-    g, a = imu_samples(UPSIDE_DOWN, (0, -1.0, 0))
+    g, a = imu_samples(UPSIDE_DOWN, (0, 1.0, 0))  # falling back: nose down at 1 rad/s
     e = est.update(g, a * 1.0 + (0, 0, 0), DT, kinematic_pitch=0.1)
     assert not e.kinematic_reset  # moving, no impact: the gyro is trusted
     e = est.update(g, np.array([0.0, 0.0, 60.0]), DT, kinematic_pitch=0.1)

@@ -24,14 +24,16 @@ WORLD_Y = np.array([0.0, 1.0, 0.0])
 class AttitudeConfig:
     """Tuning of the estimator; units in the names' comments."""
 
-    rest_gyro: float = 0.05          # [rad/s] gyro within this of its 0.1 s mean (with accel ~ g) counts as rest
-    rest_accel: float = 0.5          # [m/s^2] accel within this of g and of its 0.1 s mean counts as rest
+    rest_gyro: float = 0.1           # [rad/s] RMS gyro deviation from its 0.1 s mean (with accel ~ g) that counts as rest
+    rest_accel: float = 0.5          # [m/s^2] RMS accel deviation, and |mean accel| - g, that count as rest
     rest_time: float = 0.2           # [s] continuous rest before bias learning / tilt alignment
     bias_time_constant: float = 1.0  # [s] low-pass time constant of the bias estimate at rest
     accel_cutoff: float = 20.0       # [Hz] cut-off of the pitch-acceleration differentiator
-    impact_accel: float = 25.0       # [m/s^2] |accel| above this marks a collision
+    impact_accel: float = 25.0       # [m/s^2] |accel| above this while falling marks a collision
+    falling_rate: float = -0.5       # [rad/s] a pitch rate below this within impact_window before: falling
     reset_window: float = 0.25       # [rad] a kinematic pitch this far from the estimate is refused
     reset_hold: float = 0.05         # [s] after an impact, resets are applied for this long
+    impact_window: float = 0.1       # [s] how recent the fall must be for a spike to count as a collision
 
 
 @dataclass
@@ -60,23 +62,28 @@ class AttitudeEstimator:
         self._prev_rate = None
         self._accel_f = 0.0
         self._since_impact = math.inf
+        self._since_fall = math.inf
         self.resets = 0
         self.impacts = 0
 
     def _is_still(self, gyro, accel, dt) -> bool:
-        """Rest: gravity-sized accel and both signals steady around their short-term means.
+        """Rest: gravity-sized accel and both signals steady around their 0.1 s means.
 
-        Steadiness rather than |gyro - bias| so that an unknown initial bias does
-        not hide the rest it is learnt in.
+        Steadiness (an RMS deviation, so that single noisy samples do not break
+        it) rather than |gyro - bias|, so that an unknown initial bias does not
+        hide the rest it is learnt in.
         """
         k = dt / (0.1 + dt)
         if self._gyro_lp is None:
             self._gyro_lp, self._accel_lp = gyro.copy(), accel.copy()
+            self._gyro_ms = self._accel_ms = 0.0
         self._gyro_lp += k * (gyro - self._gyro_lp)
         self._accel_lp += k * (accel - self._accel_lp)
-        return (np.linalg.norm(gyro - self._gyro_lp) < self.cfg.rest_gyro
-                and np.linalg.norm(accel - self._accel_lp) < self.cfg.rest_accel
-                and abs(np.linalg.norm(accel) - GRAVITY) < self.cfg.rest_accel)
+        dg, da = gyro - self._gyro_lp, accel - self._accel_lp
+        self._gyro_ms += k * (float(dg @ dg) - self._gyro_ms)
+        self._accel_ms += k * (float(da @ da) - self._accel_ms)
+        return (self._gyro_ms < self.cfg.rest_gyro ** 2 and self._accel_ms < self.cfg.rest_accel ** 2
+                and abs(np.linalg.norm(self._accel_lp) - GRAVITY) < self.cfg.rest_accel)
 
     def update(self, gyro, accel, dt: float, kinematic_pitch: float | None = None) -> AttitudeEstimate:
         """One IMU sample (body-frame rad/s and m/s^2, REP-145 raw) taken dt after the last.
@@ -103,7 +110,11 @@ class AttitudeEstimator:
         omega = gyro - self.bias
         self.q = quat.normalized(quat.multiply(self.q, quat.exp_rotation(omega, dt)))
 
-        if np.linalg.norm(accel) > cfg.impact_accel:
+        # A collision: an accelerometer spike shortly after falling (pitch rate
+        # below falling_rate). Thrusting also shakes the IMU but never while falling.
+        rate_now = quat.paper_pitch_rate(self.q, omega)
+        self._since_fall = 0.0 if rate_now < cfg.falling_rate else self._since_fall + dt
+        if np.linalg.norm(accel) > cfg.impact_accel and self._since_fall <= cfg.impact_window:
             if self._since_impact > cfg.reset_hold:
                 self.impacts += 1
             self._since_impact = 0.0
@@ -113,7 +124,7 @@ class AttitudeEstimator:
         if kinematic_pitch is not None and math.isfinite(kinematic_pitch) and (at_rest or self._since_impact <= cfg.reset_hold):
             reset = self.reset_pitch(kinematic_pitch)
 
-        rate = quat.paper_pitch_rate(self.q, omega)
+        rate = quat.paper_pitch_rate(self.q, omega) if reset else rate_now
         if self._prev_rate is not None:
             raw = (rate - self._prev_rate) / dt
             a = 1.0 - math.exp(-2.0 * math.pi * cfg.accel_cutoff * dt)

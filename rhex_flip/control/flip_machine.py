@@ -234,7 +234,8 @@ class FlipMachine:
         if m.pitch_rate <= 0.0:
             self._enter(Phase.APEX, m.t)
             return self._on_apex(m)
-        return self._pre_impact_pd(m), None
+        # Legs coast: braking them now would take pitch momentum from the body.
+        return np.zeros(6), None
 
     def _on_apex(self, m):
         a = self.a
@@ -276,17 +277,17 @@ class FlipMachine:
         active = np.asarray(m.in_contact, dtype=bool).copy()
         if phase == Phase.FALLBACK:
             active[2] = False  # the vertical front leg takes the impact passively
+        if not active.any():
+            self._enter(Phase.ASCENT, m.t)
+            return self._on_ascent(m)
         cmd = self.policy.thrust(m, active, phase)
         if not cmd.ok or not np.all(np.isfinite(cmd.pair_torque)):
             cmd.ok = False
             cmd.pair_torque = np.zeros(3)
             return self._pd(m, np.repeat(m.pair_angle(), 2), gain=0.25), cmd
-        torque = np.repeat(np.asarray(cmd.pair_torque) / 2.0, 2)
-        # Legs that cannot reach the ground swing to the pre-impact pose meanwhile.
-        idle = np.repeat(~active, 2)
-        if idle.any():
-            torque[idle] = self._pre_impact_pd(m)[idle]
-        return torque, cmd
+        # Legs in flight get no torque (the policy gives them none): they coast,
+        # since braking or swinging them would take pitch momentum from the body.
+        return np.repeat(np.where(active, cmd.pair_torque, 0.0) / 2.0, 2), cmd
 
     def _pre_impact_targets(self) -> np.ndarray:
         """Fixed hip angles for the fall (Sec. IV-C): the front leg vertical at impact, the

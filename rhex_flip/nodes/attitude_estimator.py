@@ -28,7 +28,7 @@ class AttitudeEstimatorNode(Node):
         self.robot = declare_robot(self)
         d = AttitudeConfig()
         cfg = AttitudeConfig(
-            rest_gyro=declare(self, "rest_gyro", d.rest_gyro, "[rad/s] gyro steadiness that counts as rest; "
+            rest_gyro=declare(self, "rest_gyro", d.rest_gyro, "[rad/s] RMS gyro deviation that counts as rest; "
                               "too high learns motion into the bias", 1e-4, 1.0),
             rest_accel=declare(self, "rest_accel", d.rest_accel, "[m/s^2] accel steadiness that counts as rest", 1e-3, 5.0),
             rest_time=declare(self, "rest_time", d.rest_time, "[s] rest before the bias is learnt", 0.0, 10.0),
@@ -42,7 +42,7 @@ class AttitudeEstimatorNode(Node):
                                  "[rad] kinematic pitch farther than this from the estimate is refused", 0.0, 1.0),
             reset_hold=declare(self, "reset_hold", d.reset_hold, "[s] resets allowed this long after an impact", 0.0, 1.0),
         )
-        self.gyro_noise = declare(self, "gyro_noise_density", 0.005,
+        self.gyro_noise = declare(self, "gyro_noise_density", 0.001,
                                   "[rad/s/sqrt(Hz)] gyro noise, for the published covariances", 0.0, 1.0)
         self.frame = declare(self, "world_frame", "odom", "frame of the published orientation")
         self.est = AttitudeEstimator(cfg)
