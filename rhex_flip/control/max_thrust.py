@@ -1,0 +1,70 @@
+"""The model-based maximal-thrust policy (paper Sec. IV): each cycle, build the
+planar contact model the stiction detector selects and solve the LP of
+Definition 2 for the pair torques that maximise pitch acceleration within T(q).
+
+The sliding directions are the paper's operating-region assumptions (front
+four toes backward, rear toes and body forward; Sec. III-G, V-D): RHex
+measures no body velocity. A model that is singular or inconsistent, or an
+empty T(q), is reported (ok=False) and the state machine holds safely.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from rhex_flip.model import dynamics as dyn
+from rhex_flip.model import kinematics as kin
+from rhex_flip.model import thrust_lp as lp
+from rhex_flip.model.params import RobotParams, SurfaceParams
+from rhex_flip.model.validate import ModelInputError
+
+from .flip_machine import Measurement, Phase, ThrustCommand
+
+# HipTorque.MODEL_* and ACTIVE_* values (rhex_flip_msgs/msg/HipTorque.msg).
+MODEL_CODE = {dyn.Contact.FREE: 1, dyn.Contact.SLIDING: 2, dyn.Contact.STUCK_REAR: 3}
+ACTIVE_BIT = {"tau_1>=min": 1, "tau_2>=min": 2, "tau_3>=min": 4, "tau_1<=max": 8, "tau_2<=max": 16,
+              "tau_3<=max": 32, "F_zc>=0": 64, "F_1>=0": 128, "F_2>=0": 256, "F_3>=0": 512}
+
+
+class MaxThrust:
+    """ThrustPolicy: tau* = argmax alpha_dd over T(q), by lp.solve(method)."""
+
+    def __init__(self, robot: RobotParams, surface: SurfaceParams, method: str = "geometric",
+                 tail_force_margin: float = 0.0):
+        if method not in lp.METHODS:
+            raise ValueError(f"LP method {method!r} must be one of {', '.join(lp.METHODS)}")
+        self.robot, self.surface, self.method = robot, surface, method
+        # F_zc >= margin instead of >= 0 (15): the rigid model does not see the
+        # compliant legs' stored energy, so a binding F_zc = 0 lets the tail lift.
+        self.tail_force_margin = tail_force_margin
+
+    def begin(self, m: Measurement, phase: Phase) -> None:
+        pass
+
+    def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand:
+        contact = dyn.Contact.STUCK_REAR if (m.rear_toe_stuck and active[0]) else dyn.Contact.SLIDING
+        gamma = kin.toe_angles(m.pitch, m.pair_angle())
+        try:
+            model = dyn.build(self.robot, self.surface, contact, m.pitch, m.pitch_rate, gamma,
+                              np.asarray(active, dtype=bool))
+            if not model.ok:
+                return ThrustCommand(np.zeros(3), ok=False, status=model.status.value,
+                                     contact_model=MODEL_CODE[contact])
+            lo, hi = lp.torque_box(self.robot, self.surface, m.pair_speed(), m.battery_voltage)
+            problem = lp.thrust_problem(model, lo, hi)
+            if self.tail_force_margin and "F_zc>=0" in problem.names:
+                g0 = problem.g0.copy()
+                g0[problem.names.index("F_zc>=0")] -= self.tail_force_margin
+                problem = replace(problem, g0=g0)
+            res = lp.solve(problem, self.method)
+        except ModelInputError as exc:
+            return ThrustCommand(np.zeros(3), ok=False, status=f"bad input: {exc}", contact_model=MODEL_CODE[contact])
+        if not res.ok:
+            return ThrustCommand(np.zeros(3), ok=False, status=res.status.value, contact_model=MODEL_CODE[contact],
+                                 solve_time=res.solve_time)
+        bits = sum(ACTIVE_BIT.get(name, 0) for name in res.active)
+        return ThrustCommand(np.asarray(res.tau, dtype=float), ok=True, status=res.status.value,
+                             contact_model=MODEL_CODE[contact], predicted_pitch_acceleration=float(res.alpha_dd),
+                             predicted_tail_normal_force=float(res.forces.get("F_zc", np.nan)),
+                             active_constraints=bits, solve_time=res.solve_time)

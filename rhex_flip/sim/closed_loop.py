@@ -1,0 +1,119 @@
+"""The controller cores against the simulator with no ROS, sample for sample as the node graph.
+
+Each control period: the simulator's sample -> attitude estimator -> stiction
+detector -> state machine (+ thrust policy) -> duty mapper -> the simulator,
+which applies the duty one period later (the real loop's actuation delay).
+The nodes wrap exactly these cores, so this is the fast way to study a
+controller, and the reference the ROS tests are compared with.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rhex_flip.control.attitude import AttitudeEstimator
+from rhex_flip.control.duty_map import DutyMapper
+from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
+from rhex_flip.control.max_thrust import MaxThrust
+from rhex_flip.control.open_loop import OpenLoopSweep
+from rhex_flip.control.stiction import StictionDetector
+from rhex_flip.model import kinematics as kin
+from rhex_flip.model.params import RobotParams, SurfaceParams
+
+from .sim_params import SimParams
+from .simulator import Simulator
+
+GRAVITY = 9.81
+
+
+@dataclass
+class TrialLog:
+    """Per-cycle arrays of one closed-loop run and its outcome."""
+
+    columns: dict = field(default_factory=dict)
+    success: bool = False
+    thrusts: int = 0
+    max_pitch: float = 0.0
+    flip_time: float = math.nan
+    message: str = ""
+
+    def add(self, **values):
+        for k, v in values.items():
+            self.columns.setdefault(k, []).append(v)
+
+    def array(self, name: str) -> np.ndarray:
+        return np.asarray(self.columns[name])
+
+
+def kinematic_pitch(robot: RobotParams, hip_angle6) -> float | None:
+    """Pitch with the tail and the highest-propping toe on the ground (the estimator's reset)."""
+    phi = np.asarray(hip_angle6, dtype=float).reshape(3, 2)
+    pair = np.arctan2(np.sin(phi).sum(1), np.cos(phi).sum(1))
+    values = [kin.pitch_from_leg(robot, i, float(pair[i])) for i in range(3)]
+    values = [v for v in values if v is not None]
+    return max(values) if values else None
+
+
+def body_energy(robot: RobotParams, truth, z_rest: float) -> float:
+    """Kinetic + potential energy of the body [J] (potential from the resting COM height)."""
+    v = np.asarray(truth.velocity)
+    return 0.5 * robot.m * float(v @ v) + 0.5 * robot.I * truth.alpha_dot ** 2 + robot.m * GRAVITY * (truth.position[2] - z_rest)
+
+
+def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, controller: str = "model_based",
+             seed: int = 1, t_max: float = 8.0, rest_time: float = 0.5, flip_config: FlipConfig = FlipConfig(),
+             max_thrusts: int | None = None, settle_after_flip: float = 0.5,
+             tail_force_margin: float = 0.0) -> TrialLog:
+    """One simulated self-righting attempt from rest upside down; returns the log."""
+    sim = Simulator(robot, sim_params, surface, seed=seed)
+    dt = sim_params.control_period
+    est = AttitudeEstimator()
+    det = StictionDetector(robot, surface)
+    policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin) if controller == "model_based" else OpenLoopSweep()
+    machine = FlipMachine(robot, surface, policy, flip_config)
+    mapper = DutyMapper(robot)
+    log = TrialLog()
+    applied = np.zeros(6)
+    z_rest = float(sim.sample().truth.position[2])
+    started = False
+    t_end = t_max
+    while True:
+        s = sim.sample()
+        e = est.update(s.gyro, s.accel, dt, kinematic_pitch(robot, s.hip_angle))
+        c = det.update(e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle)
+        m = Measurement(s.t, e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle, s.hip_velocity,
+                        s.battery_voltage, c.in_contact, c.rear_toe_stuck)
+        if not started and s.t >= rest_time:
+            machine.start(s.t, max_thrusts)
+            started = True
+        out = machine.step(m)
+        mapper.set_torque(out.motor_torque, s.t)
+        mapper.set_hip_speeds(s.hip_velocity, s.t)
+        mapper.set_battery(s.battery_voltage, s.t)
+        duty = mapper.duty(s.t)
+        g = s.truth
+        th = out.thrust
+        log.add(t=s.t, pitch=g.alpha, pitch_rate=g.alpha_dot, est_pitch=e.pitch, est_rate=e.pitch_rate,
+                est_acc=e.pitch_acceleration, phase=int(out.phase), thrusts=out.thrust_count,
+                torque=out.motor_torque.copy(), duty=duty.copy(), tail_force=g.tail_normal_force,
+                tail_contact=g.tail_normal_force > 0.0, pair_contact=g.pair_contact.copy(),
+                pair_stuck=g.pair_stuck.copy(), est_contact=c.in_contact.copy(), est_stuck=c.rear_toe_stuck,
+                evidence=c.evidence, energy=body_energy(robot, g, z_rest), x=g.position[0], z=g.position[2],
+                hip_speed=s.hip_velocity.copy(), battery=s.battery_voltage,
+                lp_ok=(th.ok if th is not None else True),
+                predicted_acc=(th.predicted_pitch_acceleration if th is not None else math.nan),
+                predicted_tail_force=(th.predicted_tail_normal_force if th is not None else math.nan),
+                contact_model=(th.contact_model if th is not None else 0))
+        if started and machine.done and s.t < t_end - settle_after_flip and machine.phase != Phase.IDLE:
+            t_end = min(t_end, s.t + settle_after_flip)
+            if machine.phase == Phase.FLIPPED and math.isnan(log.flip_time):
+                log.flip_time = s.t - rest_time
+        if s.t >= t_end:
+            break
+        sim.step(applied)      # the duty computed from the previous sample acts now
+        applied = duty
+    log.success = machine.phase == Phase.FLIPPED
+    log.thrusts, log.max_pitch, log.message = machine.a.thrusts, machine.a.max_pitch, machine.a.message
+    return log
