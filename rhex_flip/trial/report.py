@@ -1,0 +1,271 @@
+"""flip_report BAG: figures and summary.json of one flip trial, read from its bag.
+
+PNGs in the bag's folder, like the paper's Figs. 9-13:
+  pitch.png       pitch alpha and pitch rate: the estimate, and ground truth in simulation
+  hip_torque.png  leg-pair torques commanded by the optimizer, the motor limits of
+                  eq. (14) at the measured hip speeds, and the measured joint efforts
+  duty.png        PWM duty per motor
+  tail_force.png  tail normal force F_zc: ground truth in simulation, and the model's prediction
+Thrust phases (FlipState THRUST_I, THRUST_II, FALLBACK) are shaded in every figure;
+time runs from the flip's start (the first FlipState phase after IDLE).
+
+summary.json: success (FLIPPED reached), thrusts, max pitch, flip time, whether
+the tail lifted during a thrust (ground truth only, else null), the phases,
+and every topic's message count and rate. A bag whose recorder was killed is
+first rebuilt beside it, in BAG_recovered (bag_io.recover_bag).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402 - after choosing the backend
+import numpy as np  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from rhex_flip_msgs.msg import FlipState  # noqa: E402
+
+from rhex_flip.model.motor import pair_torque_limits  # noqa: E402
+from rhex_flip.model.params import ParameterError, RobotParams, load_robot  # noqa: E402
+from rhex_flip.trial.bag_io import Trial, is_cut_short, load_trial, recover_bag  # noqa: E402
+
+PHASE_NAMES = {getattr(FlipState, n): n for n in dir(FlipState) if n.isupper() and n != "SLOT_TYPES"}
+THRUST_COLORS = {FlipState.THRUST_I: "tab:orange", FlipState.THRUST_II: "gold", FlipState.FALLBACK: "tab:purple"}
+PAIRS = ("rear", "middle", "front")
+HIPS = ("rear_left", "rear_right", "middle_left", "middle_right", "front_left", "front_right")
+FIGURES = ("pitch.png", "hip_torque.png", "duty.png", "tail_force.png")
+
+
+def phase_runs(trial: Trial) -> list[tuple[float, float, int]]:
+    """(start, end, phase) of each run of one FlipState phase [s since the bag start].
+
+    A run lasts until the next phase's first message; the last one until the bag's end.
+    """
+    flip = trial.get("rhex/flip_state")
+    if flip is None:
+        return []
+    t, phase = flip["t"], flip["phase"].astype(int)
+    first = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]])
+    ends = np.r_[t[first[1:]], max(trial.duration, t[-1])]
+    return [(float(t[i]), float(e), int(phase[i])) for i, e in zip(first, ends)]
+
+
+def flip_start(runs) -> float | None:
+    """Time of the first phase after IDLE (the goal's acceptance), None if the flip never started."""
+    return next((s for s, _, p in runs if p != FlipState.IDLE), None)
+
+
+def tail_lifted(trial: Trial, runs) -> bool | None:
+    """Ground truth says the tail left the ground during a thrust phase; None without ground truth."""
+    truth = trial.get("rhex/ground_truth")
+    if truth is None or not runs:
+        return None
+    t = truth["t"]
+    thrusting = np.zeros(len(t), dtype=bool)
+    for start, end, phase in runs:
+        if phase in THRUST_COLORS:
+            thrusting |= (t >= start) & (t < end)
+    return bool(np.any(thrusting & ~truth["tail_contact"].astype(bool)))
+
+
+def _max(series, field) -> float | None:
+    return None if series is None or np.all(np.isnan(series[field])) else float(np.nanmax(series[field]))
+
+
+def summarize(trial: Trial) -> dict:
+    """The trial's outcome and its topics' counts and rates (times in s from the flip's start)."""
+    runs = phase_runs(trial)
+    flip = trial.get("rhex/flip_state")
+    t0 = flip_start(runs)
+    origin = 0.0 if t0 is None else t0
+    flipped = [s for s, _, p in runs if p == FlipState.FLIPPED]
+    max_pitch = _max(trial.get("rhex/attitude"), "pitch")
+    if max_pitch is None:
+        max_pitch = _max(flip, "max_pitch")
+    return {
+        "bag": str(trial.path),
+        "success": None if flip is None else bool(flipped),
+        "thrusts": None if flip is None else int(np.max(flip["thrust_count"])),
+        "max_pitch": max_pitch,
+        "max_pitch_ground_truth": _max(trial.get("rhex/ground_truth"), "pitch"),
+        "flip_time": flipped[0] - t0 if flipped and t0 is not None else None,
+        "tail_lifted": tail_lifted(trial, runs),
+        "final_phase": PHASE_NAMES.get(runs[-1][2]) if runs else None,
+        "controller": str(flip["controller"][-1]) if flip is not None else None,
+        "flip_start_in_bag": t0,
+        "duration": trial.duration,
+        "phases": [{"phase": PHASE_NAMES.get(p, str(p)), "start": s - origin, "end": e - origin}
+                   for s, e, p in runs],
+        "topics": {name: {"type": st.msgtype, "count": st.count, "rate_hz": round(st.rate, 2)}
+                   for name, st in sorted(trial.topics.items())},
+    }
+
+
+def hip_order(names) -> list[int]:
+    """Indices of HIPS in a JointState's names (a name containing the hip's); identity if not all found."""
+    names = [str(n) for n in names]
+    found = [next((i for i, n in enumerate(names) if hip in n), None) for hip in HIPS]
+    return list(range(6)) if None in found else found
+
+
+def pair_limits(trial: Trial, robot: RobotParams):
+    """(t, lower, upper, label): eq. (14) pair-torque limits at the joint_states hip speeds, or None.
+
+    Voltage: the battery topic, else the robot's nominal voltage (said in the label).
+    Surface torque scaling, if the optimizer applies one, is not included.
+    """
+    joints = trial.get("joint_states")
+    if joints is None or joints["velocity"].ndim != 2 or joints["velocity"].shape[1] != 6:
+        return None
+    order = hip_order(joints["name"][0])
+    speed = joints["velocity"][:, order].reshape(-1, 3, 2).mean(axis=2)
+    battery = trial.get("battery")
+    if battery is not None:
+        v_s, label = np.interp(joints["t"], battery["t"], battery["voltage"])[:, None], "limits, eq. (14)"
+    else:
+        v_s, label = robot.v_nominal, f"limits, eq. (14) at {robot.v_nominal:g} V"
+    lower, upper = pair_torque_limits(robot, speed, v_s)
+    return joints["t"], lower, upper, label
+
+
+def _figure(rows: int, title: str, runs, origin: float):
+    fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(8.5, 1.2 + 2.3 * rows), squeeze=False)
+    axes = axes[:, 0]
+    for ax in axes:
+        for start, end, phase in runs:
+            if phase in THRUST_COLORS:
+                ax.axvspan(start - origin, end - origin, color=THRUST_COLORS[phase], alpha=0.18, lw=0)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time since flip start [s]")
+    fig.suptitle(title)
+    return fig, axes
+
+
+def _finish(fig, axes, runs, path: Path):
+    shown = {p for _, _, p in runs}
+    patches = [Patch(color=c, alpha=0.3, label=PHASE_NAMES[p]) for p, c in THRUST_COLORS.items() if p in shown]
+    for i, ax in enumerate(axes):
+        handles = ax.get_legend_handles_labels()[0]
+        if not handles:
+            ax.text(0.5, 0.5, "no data in this bag", transform=ax.transAxes, ha="center", va="center", color="gray")
+        handles += patches if i == 0 else []
+        if handles:
+            ax.legend(handles=handles, fontsize=7, loc="upper left", ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_pitch(trial: Trial, runs, origin: float, path: Path):
+    fig, (ax_p, ax_r) = _figure(2, "Pitch and pitch rate (paper's alpha, nose-up positive)", runs, origin)
+    for key, label, style in (("rhex/attitude", "estimate (rhex/attitude)", "-"),
+                              ("rhex/ground_truth", "ground truth", "--")):
+        s = trial.get(key)
+        if s is not None:
+            ax_p.plot(s["t"] - origin, s["pitch"], style, lw=1.2, label=label)
+            ax_r.plot(s["t"] - origin, s["pitch_rate"], style, lw=1.2, label=label)
+    for end_phase, color in ((FlipState.FLIPPED, "green"), (FlipState.ABORTED, "red")):
+        start = next((s for s, _, p in runs if p == end_phase), None)
+        if start is not None:
+            for ax in (ax_p, ax_r):
+                ax.axvline(start - origin, color=color, lw=1, label=PHASE_NAMES[end_phase] if ax is ax_p else None)
+    ax_p.set_ylabel("pitch alpha [rad]")
+    ax_r.set_ylabel("pitch rate [rad/s]")
+    _finish(fig, (ax_p, ax_r), runs, path)
+
+
+def plot_hip_torque(trial: Trial, runs, origin: float, path: Path, robot: RobotParams | None):
+    fig, axes = _figure(3, "Leg-pair hip torque (on the leg; negative thrusts the nose up)", runs, origin)
+    torque = trial.get("rhex/hip_torque")
+    limits = pair_limits(trial, robot) if robot is not None else None
+    joints = trial.get("joint_states")
+    for i, ax in enumerate(axes):
+        if torque is not None:
+            ax.plot(torque["t"] - origin, torque["pair_torque"][:, i], lw=1.2, label="commanded (rhex/hip_torque)")
+        if joints is not None and joints["effort"].ndim == 2 and joints["effort"].shape[1] == 6:
+            effort = joints["effort"][:, hip_order(joints["name"][0])].reshape(-1, 3, 2).sum(axis=2)
+            ax.plot(joints["t"] - origin, effort[:, i], lw=0.8, alpha=0.8, label="measured (joint_states effort)")
+        if limits is not None:
+            t, lower, upper, label = limits
+            ax.plot(t - origin, lower[:, i], "k--", lw=0.8, label=label)
+            ax.plot(t - origin, upper[:, i], "k--", lw=0.8)
+        ax.set_ylabel(f"{PAIRS[i]} tau [N m]")
+    _finish(fig, axes, runs, path)
+
+
+def plot_duty(trial: Trial, runs, origin: float, path: Path):
+    fig, axes = _figure(3, "Motor duty (motor/duty)", runs, origin)
+    duty = trial.get("motor/duty")
+    for i, ax in enumerate(axes):
+        if duty is not None:
+            for k, style in ((2 * i, "-"), (2 * i + 1, "--")):
+                ax.plot(duty["t"] - origin, duty["duty"][:, k], style, lw=1.0, label=HIPS[k])
+        ax.set_ylim(-1.08, 1.08)
+        ax.set_ylabel(f"{PAIRS[i]} duty [-]")
+    _finish(fig, axes, runs, path)
+
+
+def plot_tail_force(trial: Trial, runs, origin: float, path: Path):
+    fig, (ax,) = _figure(1, "Tail normal force F_zc (>= 0 while the tail is down)", runs, origin)
+    truth, torque = trial.get("rhex/ground_truth"), trial.get("rhex/hip_torque")
+    if truth is not None:
+        ax.plot(truth["t"] - origin, truth["tail_normal_force"], lw=1.2, label="ground truth (rhex/ground_truth)")
+        lifted = ~truth["tail_contact"].astype(bool)
+        if lifted.any():
+            ax.plot(truth["t"][lifted] - origin, np.zeros(lifted.sum()), "r|", ms=8, label="tail off the ground")
+    if torque is not None:
+        ax.plot(torque["t"] - origin, torque["predicted_tail_normal_force"], "--", lw=1.0,
+                label="model prediction (rhex/hip_torque)")
+    ax.set_ylabel("F_zc [N]")
+    _finish(fig, (ax,), runs, path)
+
+
+def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: str | None = None) -> dict:
+    """Write FIGURES and summary.json for a bag (into its folder by default); returns the summary."""
+    bag = Path(bag)
+    if is_cut_short(bag):
+        fixed = bag.with_name(bag.name + "_recovered")
+        if not fixed.exists():
+            kept = recover_bag(bag, fixed)
+            print(f"[flip_report] {bag} was cut short: {kept} messages recovered into {fixed}", file=sys.stderr)
+        bag = fixed
+    trial = load_trial(bag, namespace)
+    out = Path(out_dir) if out_dir is not None else bag
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        robot = load_robot()
+    except ParameterError:
+        robot = None
+    summary = summarize(trial)
+    runs = phase_runs(trial)
+    origin = summary["flip_start_in_bag"] or 0.0
+    plot_pitch(trial, runs, origin, out / FIGURES[0])
+    plot_hip_torque(trial, runs, origin, out / FIGURES[1], robot)
+    plot_duty(trial, runs, origin, out / FIGURES[2])
+    plot_tail_force(trial, runs, origin, out / FIGURES[3])
+    summary["figures"] = [str(out / f) for f in FIGURES]
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="flip_report", description=__doc__.split("\n")[0])
+    parser.add_argument("bag", help="rosbag2 folder (MCAP or sqlite3)")
+    parser.add_argument("--out", help="folder for the figures and summary.json (default: the bag's)")
+    parser.add_argument("--namespace", help="robot namespace, when the bag holds several robots")
+    args = parser.parse_args(argv)
+    if not Path(args.bag).is_dir():
+        print(f"flip_report: {args.bag} is not a bag folder", file=sys.stderr)
+        return 2
+    s = write_report(args.bag, args.out, args.namespace)
+    print(f"success={s['success']} thrusts={s['thrusts']} max_pitch={s['max_pitch']} "
+          f"flip_time={s['flip_time']} tail_lifted={s['tail_lifted']} -> {Path(s['figures'][0]).parent}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
