@@ -7,7 +7,7 @@ from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 from sensor_msgs.msg import BatteryState, JointState
 
-from rhex_flip.trial.bag_io import load_trial, message_definition
+from rhex_flip.trial.bag_io import load_trial, message_definition, topic_for
 from rhex_flip.trial.report import FIGURES, HIPS, main, write_report
 from rhex_flip_msgs.msg import Attitude, BodyState, FlipState, HipTorque, MotorDuty
 
@@ -107,3 +107,14 @@ def test_robot_bag_without_ground_truth_in_sqlite3_still_reports(tmp_path):
 def test_report_refuses_a_path_that_is_not_a_bag(tmp_path, capsys):
     assert main([str(tmp_path / "missing")]) == 2
     assert "not a bag folder" in capsys.readouterr().err
+
+
+def test_topics_are_found_inside_any_robot_namespace_and_ambiguity_is_refused():
+    names = ["/rhex15/rhex/attitude", "/rhex15/imu/data_raw", "/diagnostics"]
+    assert topic_for("rhex/attitude", names) == "/rhex15/rhex/attitude"
+    assert topic_for("imu/data", names) is None  # not imu/data_raw
+    assert topic_for("rhex/ground_truth", names) is None
+    two = names + ["/rhex16/rhex/attitude"]
+    with pytest.raises(ValueError, match="namespace"):
+        topic_for("rhex/attitude", two)
+    assert topic_for("rhex/attitude", two, namespace="/rhex16") == "/rhex16/rhex/attitude"

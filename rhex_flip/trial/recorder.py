@@ -100,8 +100,10 @@ class BagRecorder:
     """Records topics (name -> type string) of `node` into a new bag folder `bag_dir`.
 
     Use inside any rclpy node and executor; the node's executor delivers the
-    messages. `counts` holds the messages written per resolved topic name.
-    Close with close() or use as a context manager.
+    messages. Topic names resolve in the node's namespace (None: SUITE_TOPICS);
+    QoS per topic_qos(). flush_period [s]: how often the pending MCAP chunk goes
+    to the file, the most a SIGKILL can lose. `counts`: messages written per
+    resolved topic name. Close with close() or use as a context manager.
     """
 
     def __init__(self, node: Node, bag_dir: str | Path, topics: dict[str, str] | None = None,
@@ -158,10 +160,6 @@ class BagRecorder:
             storage.close_chunk()
         storage.bio.flush()
         self._last_flush = time.monotonic()
-
-    @property
-    def closed(self) -> bool:
-        return self._writer is None
 
     def close(self):
         """Stop recording and finish the bag (MCAP summary, metadata.yaml). Idempotent."""
