@@ -1,0 +1,218 @@
+"""Physical quantities of the simulated robot derived from RobotParams.
+
+Every number the MJCF needs that is not a robot.yaml constant is computed
+here, once, from the constants (Table II/III, the legs of Sec. V) and the few
+sim-only choices of config/sim.yaml; the reasoning sits next to each.
+Frames and signs: docs/CONVENTIONS.md (base_link x to the nose, hip angle phi
+about base_link +y, zero along base_link -z).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rhex_flip.model.motor import torque_from_duty
+from rhex_flip.model.params import RobotParams
+
+HIP_NAMES = ("rear_left", "rear_right", "middle_left", "middle_right", "front_left", "front_right")
+
+
+def hip_positions(p: RobotParams) -> np.ndarray:
+    """(6, 3) hip axis points in base_link: (d_i, +-leg_lateral_offset, 0), CONVENTIONS order.
+
+    The hips lie on the midline height (the planar model's legs are attached
+    along the body midline); left is base_link +y.
+    """
+    out = np.zeros((6, 3))
+    for k in range(6):
+        out[k, 0] = p.leg_offsets[k // 2]
+        out[k, 1] = p.leg_lateral_offset if k % 2 == 0 else -p.leg_lateral_offset
+    return out
+
+
+# --- Mass distribution ------------------------------------------------------
+# A leg is 80 g of fibreglass, ~uniform along its length l (Sec. V). Two point
+# masses reproduce the two things the dynamics feel: m/3 at the toe, on the
+# radial spring, is the Rayleigh effective mass of a uniform spring's free end,
+# and it alone gives the uniform rod's inertia about the hip, (m/3) l^2; the
+# remaining 2m/3 sits on the hip axis, rotating with the hip fixture and adding
+# no inertia about it. (The rod's first moment m l/2 becomes m l/3: the
+# gravity torque of a leg, ~0.05 N m, is 1 % of a motor's stall torque.)
+TOE_MASS_FRACTION = 1.0 / 3.0
+
+
+def leg_masses(p: RobotParams) -> tuple[float, float]:
+    """(hip, toe) point masses of one leg [kg]."""
+    return (1.0 - TOE_MASS_FRACTION) * p.leg_mass, TOE_MASS_FRACTION * p.leg_mass
+
+
+def n_legs(p: RobotParams) -> int:
+    """Number of legs: one per motor, motors_per_pair per planar leg pair."""
+    return 3 * p.motors_per_pair
+
+
+def body_mass(p: RobotParams) -> float:
+    """Rigid body mass [kg]: the total m less the legs."""
+    return p.m - n_legs(p) * p.leg_mass
+
+
+def body_com_x(p: RobotParams) -> float:
+    """x of the body's own COM in base_link, so that the robot's COM is the origin.
+
+    The paper's d_i are measured from the robot's COM. Averaged over hip angle
+    a leg's mass sits at its hip (the toe circles it), so the legs' COM is at
+    the mass-weighted mean hip position, and the body's is offset to cancel it.
+    """
+    legs_first_moment = p.motors_per_pair * p.leg_mass * sum(p.leg_offsets)
+    return -legs_first_moment / body_mass(p)
+
+
+def legs_pitch_inertia(p: RobotParams) -> float:
+    """Pitch inertia of all legs about the robot's COM [kg m^2], averaged over hip angle.
+
+    A hip point mass at distance |d_i| adds m_h d_i^2; a toe circling its hip at
+    radius l adds, on average over the hip angle, m_t (d_i^2 + l^2) (the cross
+    term averages to zero). While all legs are parallel, as in the flip, the
+    cross terms also cancel pairwise up to the small mean hip offset, so this
+    is within ~0.3 % of the pose-dependent value.
+    """
+    _, m_toe = leg_masses(p)
+    per_pair = sum(p.leg_mass * d * d + m_toe * p.l * p.l for d in p.leg_offsets)
+    return p.motors_per_pair * per_pair
+
+
+def body_inertia(p: RobotParams) -> tuple[float, float, float]:
+    """Principal inertia (roll, pitch, yaw) of the rigid body about its own COM [kg m^2].
+
+    Pitch: chosen so that the whole robot's pitch inertia about its COM equals
+    the paper's I (Table II): I_body = I - legs - m_body * x_b^2. The paper
+    gives no roll or yaw inertia (3D model only): a uniform box of the contact
+    box's size (2d x width x 2h) has pitch inertia m(4d^2 + 4h^2)/12, more
+    than I_body (the batteries and motors are concentrated near the middle),
+    so its roll and yaw inertias are scaled by the same ratio.
+    """
+    mb = body_mass(p)
+    pitch = p.I - legs_pitch_inertia(p) - mb * body_com_x(p) ** 2
+    if pitch <= 0.0:
+        raise ValueError(f"robot.I = {p.I} is less than the legs' own pitch inertia; no body inertia is left")
+    L, W, H = 2 * p.d, p.width, 2 * p.h
+    box = np.array([W * W + H * H, L * L + H * H, L * L + W * W]) * mb / 12.0
+    roll, _, yaw = box * (pitch / box[1])
+    return float(roll), float(pitch), float(yaw)
+
+
+def hip_armature(p: RobotParams) -> float:
+    """Rotor inertia reflected to the hip, J_r / m_g^2 [kg m^2] (joint armature)."""
+    return p.rotor_inertia / (p.m_g * p.m_g)
+
+
+# --- Leg damping from the paper's front-leg impact ------------------------
+def damping_ratio_for_restitution(e: float) -> float:
+    """Damping ratio of a linear spring-damper impact with restitution e.
+
+    A mass landing on a spring-damper leaves at e = exp(-pi zeta / sqrt(1 -
+    zeta^2)) times its landing speed (half a damped period of contact).
+    """
+    le = math.log(e)
+    return -le / math.sqrt(math.pi ** 2 + le * le)
+
+
+def front_impact(p: RobotParams) -> tuple[float, float]:
+    """(pitch alpha_i, effective mass per front leg [kg]) of the paper's collision (16).
+
+    The robot, pivoting on its tail corner (-d, -h), lands on its vertical
+    front legs: the front hip (d3, 0) is then at height l, i.e.
+    (d + d3) sin a + h cos a = l. The effective mass of the body seen by one
+    front leg is I_tail / (r^2 motors_per_pair), with I_tail = I + m (d^2 + h^2)
+    the pitch inertia about the tail corner and r the horizontal lever from
+    the tail corner to the front hip at that pitch.
+    """
+    dx = p.d + p.leg_offsets[2]
+    rad = math.hypot(dx, p.h)
+    if p.l >= rad:
+        raise ValueError("a front leg longer than its hip's distance to the tail cannot land vertical")
+    alpha = math.asin(p.l / rad) - math.atan2(p.h, dx)
+    lever = dx * math.cos(alpha) - p.h * math.sin(alpha)
+    i_tail = p.I + p.m * (p.d ** 2 + p.h ** 2)
+    return alpha, i_tail / (lever * lever * p.motors_per_pair)
+
+
+def leg_damping(p: RobotParams, damping_ratio: float) -> float:
+    """Radial damping of one leg [N s/m]: c = 2 zeta sqrt(k m_eff) at the front-leg impact."""
+    _, m_eff = front_impact(p)
+    return 2.0 * damping_ratio * math.sqrt(p.leg_stiffness * m_eff)
+
+
+# --- Motor as a MuJoCo actuator ----------------------------------------------
+def motor_coefficients(p: RobotParams, v_s: float) -> tuple[float, float]:
+    """(gain [N m per unit duty], back-EMF damping [N m s/rad]) of one hip motor.
+
+    rhex_flip.model.motor.torque_from_duty (Fig. 6) is affine in duty d and
+    hip speed w: tau = G d - B w. The actuator applies G*ctrl + bias2*w with
+    these coefficients, read off torque_from_duty itself, every physics step
+    from the actual hip speed; the affinity is checked, so a change of the
+    motor model that broke it would fail here rather than silently differ.
+    """
+    t00 = float(torque_from_duty(p, 0.0, 0.0, v_s))
+    gain = float(torque_from_duty(p, 1.0, 0.0, v_s)) - t00
+    damping = t00 - float(torque_from_duty(p, 0.0, 1.0, v_s))
+    for d, w in ((0.7, -3.0), (-0.4, 11.0)):
+        exact = float(torque_from_duty(p, d, w, v_s))
+        if not math.isclose(exact, t00 + gain * d - damping * w, rel_tol=1e-9, abs_tol=1e-12):
+            raise ValueError("rhex_flip.model.motor.torque_from_duty is not affine in duty and speed")
+    return gain, damping
+
+
+def electrical_time_constant(p: RobotParams, inductance: float) -> float:
+    """Armature circuit time constant L / (r_a + r_d) [s]."""
+    return inductance / p.r_total
+
+
+def supply_voltage(p: RobotParams, emf: float, r_int: float, duty, hip_speed) -> float:
+    """Amplifier supply v_s under battery sag, for the duties and hip speeds of all motors.
+
+    Each amplifier is an ideal transformer of ratio d_k: it draws d_k i_k from
+    the battery, i_k = (d_k v_s - e_k) / R with back-EMF e_k. With v_s = E -
+    r sum d_k i_k: v_s = (E + r sum d_k e_k / R) / (1 + r sum d_k^2 / R).
+    """
+    if r_int == 0.0:
+        return emf
+    d = np.asarray(duty, dtype=float)
+    e = np.asarray(hip_speed, dtype=float) / (p.m_g * p.K_s)
+    return float((emf + r_int * np.dot(d, e) / p.r_total) / (1.0 + r_int * np.dot(d, d) / p.r_total))
+
+
+# --- Sensors ----------------------------------------------------------------
+def encoder_resolution(p: RobotParams, counts_per_motor_rev: int) -> float:
+    """Hip angle per encoder count [rad]: the encoder is on the motor, m_g rev of hip per motor rev."""
+    return 2.0 * math.pi * p.m_g / counts_per_motor_rev
+
+
+# --- Start pose ---------------------------------------------------------------
+def toe_touch_angle(p: RobotParams, toe_radius: float) -> float:
+    """Toe angle gamma [rad] at which a toe sphere just touches the ground with the body flat on it.
+
+    Upside down at rest the contact face is on the ground, so the hips are at
+    height h. A leg at gamma below the horizontal puts its sphere (centre at
+    l - r from the hip) at height h - (l - r) sin gamma; it touches when that
+    equals r.
+    """
+    return math.asin((p.h - toe_radius) / (p.l - toe_radius))
+
+
+def default_hip_angles(p: RobotParams, toe_radius: float) -> np.ndarray:
+    """The start pose (6,) [rad]: all toes ahead of their hips, just touching the ground.
+
+    The back flip thrusts with negative hip torque from toes ahead of the hips
+    (gamma < pi/2, Sec. III); with the body lying on its back the toes reach
+    the ground at the shallow angle of toe_touch_angle. phi = 3 pi/2 - alpha -
+    gamma (CONVENTIONS) at alpha = 0, wrapped to (-pi, pi].
+    """
+    phi = wrap_angle(1.5 * math.pi - toe_touch_angle(p, toe_radius))
+    return np.full(n_legs(p), phi)
+
+
+def wrap_angle(a):
+    """Wrap to (-pi, pi] (CONVENTIONS)."""
+    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
