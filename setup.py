@@ -21,7 +21,11 @@ EXECUTABLES = {
     "rhex_sim": "rhex_flip.nodes.rhex_sim:main",
     "attitude_estimator": "rhex_flip.nodes.attitude_estimator:main",
     "toe_stiction_detector": "rhex_flip.nodes.toe_stiction_detector:main",
+    "thrust_optimizer": "rhex_flip.nodes.thrust_optimizer:main",
     "duty_mapper": "rhex_flip.nodes.duty_mapper:main",
+    "flip_trial": "rhex_flip.trial.flip_trial:main",
+    "flip_record": "rhex_flip.trial.recorder:main",
+    "flip_report": "rhex_flip.trial.report:main",
 }
 
 setup(

@@ -14,7 +14,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
 from rhex_flip.model import kinematics as kin
-from rhex_flip.nodes.base import Diagnostics, declare, declare_robot, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, declare, declare_robot, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import StampSync
 from rhex_flip_msgs.msg import Attitude
@@ -23,8 +23,8 @@ NOMINAL_DT = 0.002
 
 
 class AttitudeEstimatorNode(Node):
-    def __init__(self):
-        super().__init__("attitude_estimator")
+    def __init__(self, **node_kwargs):
+        super().__init__("attitude_estimator", **node_kwargs)
         self.robot = declare_robot(self)
         d = AttitudeConfig()
         cfg = AttitudeConfig(
@@ -49,7 +49,7 @@ class AttitudeEstimatorNode(Node):
         self.diag = Diagnostics(self, "attitude")
         self.pub_imu = self.create_publisher(Imu, "imu/data", 10)
         self.pub_att = self.create_publisher(Attitude, "rhex/attitude", 10)
-        self.sync = StampSync("imu", ["joints"], self.on_sample)
+        self.sync = StampSync("imu", ["joints"], self.on_sample, declare_sync_timeout(self))
         self.create_subscription(Imu, "imu/data_raw", lambda m: self.sync.put("imu", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_subscription(JointState, "joint_states",
                                  lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)

@@ -80,6 +80,14 @@ def declare_surface(node: Node, default_surface: str = "linoleum") -> P.SurfaceP
         raise StartupError(str(exc)) from None
 
 
+def declare_sync_timeout(node: Node) -> int:
+    """[ns] how long a node waits for all inputs of a sample before using the newest it has."""
+    value = declare(node, "input_sync_timeout", 0.005,
+                    "[s] wait for every input of a sample (same stamp) this long, then use the newest; "
+                    "lockstep simulation sets it long so that runs are deterministic", 0.0005, 5.0)
+    return int(value * 1e9)
+
+
 def reject_runtime_changes_outside(node: Node, validators: dict):
     """Reject a run-time parameter change that a validator refuses; the old value stays.
 
@@ -141,10 +149,10 @@ class Diagnostics:
         self._pub.publish(msg)
 
 
-def make_executor():
+def make_executor(context=None):
     """The executor measured to keep 500 Hz in Python (docs: TOOLCHAIN.md)."""
     from rclpy.experimental import EventsExecutor
-    return EventsExecutor()
+    return EventsExecutor(context=context)
 
 
 def spin(executor, should_stop=lambda: False):

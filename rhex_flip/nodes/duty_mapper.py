@@ -15,8 +15,8 @@ from rhex_flip_msgs.msg import HipTorque, MotorDuty
 
 
 class DutyMapperNode(Node):
-    def __init__(self):
-        super().__init__("duty_mapper")
+    def __init__(self, **node_kwargs):
+        super().__init__("duty_mapper", **node_kwargs)
         robot = declare_robot(self)
         timeout = declare(self, "command_timeout", 0.02,
                           "[s] a torque command older than this gives zero duty; too long lets a dead "

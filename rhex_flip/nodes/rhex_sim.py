@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState, Imu, JointState
+from std_srvs.srv import Trigger
 
 from rhex_flip.model.params import ParameterError, config_dir, read_ros_parameters
 from rhex_flip.nodes.base import Diagnostics, StartupError, declare, declare_robot, declare_surface, main_for
@@ -53,8 +54,8 @@ def declare_sim_params(node: Node) -> SimParams:
 
 
 class RhexSimNode(Node):
-    def __init__(self):
-        super().__init__("rhex_sim")
+    def __init__(self, **node_kwargs):
+        super().__init__("rhex_sim", **node_kwargs)
         robot = declare_robot(self)
         surface = declare_surface(self)
         sim_params = declare_sim_params(self)
@@ -67,6 +68,12 @@ class RhexSimNode(Node):
                                       "[s] wall time to wait for an answer before stepping without one", 0.001, 10.0)
         self.battery_period = declare(self, "battery_period", 0.02, "[s] battery state publication period", 0.002, 10.0)
         self.frame = declare(self, "world_frame", "odom", "frame of the ground truth")
+        self.pause_at = declare(self, "pause_at", 0.0,
+                                "[s] sim time at which to pause (lockstep) until rhex_sim/start; 0: never. A trial "
+                                "pauses to send its goal at a reproducible sample", 0.0, 1e6)
+        self.running = declare(self, "autostart", True,
+                               "step from the start; false: wait for the rhex_sim/start service (a recorder "
+                               "or test can then subscribe first and miss nothing)")
         self.imu_frame = declare(self, "imu_frame", "imu_link", "frame of the IMU samples (aligned with base_link)")
         try:
             self.sim = Simulator(robot, sim_params, surface, seed=self.seed)
@@ -84,6 +91,7 @@ class RhexSimNode(Node):
         self.pub_truth = self.create_publisher(BodyState, "rhex/ground_truth", qos)
         self.create_subscription(MotorDuty, "motor/duty", self.on_duty, qos)
         self.create_service(ResetSim, "rhex_sim/reset", self.on_reset)
+        self.create_service(Trigger, "rhex_sim/start", self.on_start)
         self._t0_ns = self.get_clock().now().nanoseconds if self.mode == "realtime" else 0
         self._answered = True
         self._ever_answered = False
@@ -92,7 +100,8 @@ class RhexSimNode(Node):
         self._published_wall = 0
         if self.mode == "lockstep":
             self.create_timer(0.01, self.on_lockstep_timeout, clock=self._wall)
-            self.publish_sample()
+            if self.running:
+                self.publish_sample()
         else:
             self.create_timer(self.period, self.on_realtime_tick, clock=self._wall)
 
@@ -118,7 +127,21 @@ class RhexSimNode(Node):
             self._answered = self._ever_answered = True
             self.advance()
 
+    def on_start(self, req, res):
+        if not self.running:
+            self.running = True
+            if self.mode == "realtime":
+                self._t0_ns = self.get_clock().now().nanoseconds
+            elif self._answered:  # paused after the answer to the last sample: step on
+                self.advance()
+            else:
+                self.publish_sample()
+        res.success, res.message = True, "running"
+        return res
+
     def on_lockstep_timeout(self):
+        if not self.running:
+            return
         waited = (self._wall.now().nanoseconds - self._published_wall) * 1e-9
         if self._answered or waited < self.answer_timeout:
             return
@@ -129,10 +152,15 @@ class RhexSimNode(Node):
         self.advance()
 
     def on_realtime_tick(self):
-        self.advance()
+        if self.running:
+            self.advance()
 
     # -- physics -------------------------------------------------------------------
     def advance(self):
+        if self.mode == "lockstep" and self.pause_at > 0.0 and self.sim.time >= self.pause_at - 1e-9:
+            self.pause_at = 0.0
+            self.running = False
+            return
         duty = self.latch.for_next_step(self.now_s())
         self.sim.step(duty)
         self.diag.counters["watchdog_trips"] = self.latch.watchdog_trips

@@ -10,15 +10,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from rhex_flip.control.stiction import StictionDetector
-from rhex_flip.nodes.base import Diagnostics, declare, declare_robot, declare_surface, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import StampSync
 from rhex_flip_msgs.msg import Attitude, ToeContact
 
 
 class ToeStictionDetectorNode(Node):
-    def __init__(self):
-        super().__init__("toe_stiction_detector")
+    def __init__(self, **node_kwargs):
+        super().__init__("toe_stiction_detector", **node_kwargs)
         robot = declare_robot(self)
         surface = declare_surface(self)
         tol = declare(self, "contact_tolerance", 0.02,
@@ -26,7 +26,7 @@ class ToeStictionDetectorNode(Node):
         self.det = StictionDetector(robot, surface, contact_tolerance=tol)
         self.diag = Diagnostics(self, "toe stiction")
         self.pub = self.create_publisher(ToeContact, "rhex/toe_contact", 10)
-        self.sync = StampSync("att", ["joints"], self.on_sample)
+        self.sync = StampSync("att", ["joints"], self.on_sample, declare_sync_timeout(self))
         self.create_subscription(Attitude, "rhex/attitude",
                                  lambda m: self.sync.put("att", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_subscription(JointState, "joint_states",

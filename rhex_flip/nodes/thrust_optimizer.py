@@ -1,0 +1,249 @@
+"""thrust_optimizer: the maximal-thrust controller and the energy-pumping state machine.
+
+Each cycle (one per toe-contact estimate, paired by stamp with the attitude and
+joint states it came from) it steps rhex_flip.control.flip_machine with the
+model-based maximal-thrust policy (rhex_flip.control.max_thrust) or the
+paper's open-loop baseline, and publishes rhex/hip_torque and
+rhex/flip_state. Serves the self_right action (SelfRight). Stale or
+non-finite inputs give zero torque, flagged as a fallback; never NaN.
+"""
+import math
+
+import numpy as np
+import rclpy
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import BatteryState, JointState
+
+from rhex_flip.control.quaternion import rotate
+from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
+from rhex_flip.control.max_thrust import MaxThrust
+from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
+from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, StartupError, declare, declare_robot, declare_surface, main_for
+from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
+from rhex_flip.nodes.stamp_sync import StampSync
+from rhex_flip_msgs.action import SelfRight
+from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque, ToeContact
+
+CONTROLLERS = ("model_based", "open_loop")
+
+
+class _PendingGoal:
+    """Stands for an accepted goal until its handle reaches execute()."""
+
+    is_cancel_requested = False
+
+    def publish_feedback(self, feedback):
+        pass
+
+
+class ThrustOptimizerNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__("thrust_optimizer", **node_kwargs)
+        self.robot = declare_robot(self)
+        self.surface = declare_surface(self)
+        self.controller = declare(self, "controller", "model_based",
+                                  "'model_based' (maximal thrust LP) or 'open_loop' (the paper's baseline sweeps)")
+        if self.controller not in CONTROLLERS:
+            raise StartupError(f"parameter 'controller' = {self.controller!r} must be one of {', '.join(CONTROLLERS)}")
+        d = FlipConfig()
+        self.flip_cfg = FlipConfig(
+            max_thrusts=declare(self, "max_thrusts", d.max_thrusts, "thrust phases before giving up", 1, 50),
+            kp=declare(self, "leg_kp", d.kp, "[N m/rad] leg PD stiffness per motor (poses, fall)", 0.0, 200.0),
+            kd=declare(self, "leg_kd", d.kd, "[N m s/rad] leg PD damping per motor", 0.0, 10.0),
+            impact_clearance=declare(self, "impact_clearance", d.impact_clearance,
+                                     "[m] middle and rear toe clearance at front-leg impact; too small wastes "
+                                     "energy in premature contact", 0.0, 0.1),
+        )
+        d_s = SweepConfig()
+        self.sweep_cfg = SweepConfig(
+            speed=declare(self, "open_loop.sweep_speed", d_s.speed, "[rad/s] open-loop leg sweep rate", 0.1, 50.0),
+            angle=declare(self, "open_loop.sweep_angle", d_s.angle, "[rad] open-loop sweep length", 0.1, 6.3),
+            kp=declare(self, "open_loop.kp", d_s.kp, "[N m/rad] open-loop PD stiffness per motor", 0.0, 200.0),
+            kd=declare(self, "open_loop.kd", d_s.kd, "[N m s/rad] open-loop PD damping per motor", 0.0, 10.0),
+        )
+        self.lp_method = declare(self, "lp_method", "geometric", "LP solver: 'geometric', 'osqp' or 'highs'")
+        self.tail_margin = declare(self, "tail_force_margin", 0.0,
+                                   "[N] the LP keeps the model's tail normal force above this (0: the paper's F_zc >= 0); "
+                                   "the rigid model misses the compliant legs' stored energy, so 0 lets the tail lift", 0.0, 80.0)
+        self.input_timeout = declare(self, "input_timeout", 0.02,
+                                     "[s] inputs older than this (node clock) give zero torque", 0.001, 1.0)
+        self.machine = self.make_machine(self.controller)
+        self.diag = Diagnostics(self, "maximal thrust")
+        self.pub_torque = self.create_publisher(HipTorque, "rhex/hip_torque", 10)
+        self.pub_state = self.create_publisher(FlipState, "rhex/flip_state", 10)
+        self.sync = StampSync("contact", ["att", "joints"], self.on_sample, declare_sync_timeout(self))
+        put = self.sync.put
+        self.create_subscription(ToeContact, "rhex/toe_contact", lambda m: put("contact", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+        self.create_subscription(Attitude, "rhex/attitude", lambda m: put("att", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+        self.create_subscription(JointState, "joint_states", lambda m: put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+        self.create_subscription(BatteryState, "battery", self.on_battery, 10)
+        self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.battery = (math.nan, -math.inf)
+        self.last = None           # the latest Measurement
+        self.rest_since = None
+        self.rate_lp = 0.0
+        self.up_z = 1.0
+        self.goal = None
+        self._done_future = None
+        self.action = ActionServer(self, SelfRight, "self_right", execute_callback=self.execute,
+                                   goal_callback=self.on_goal, cancel_callback=lambda g: CancelResponse.ACCEPT)
+
+    def make_machine(self, controller: str) -> FlipMachine:
+        if controller == "open_loop":
+            policy = OpenLoopSweep(self.sweep_cfg)
+        else:
+            policy = MaxThrust(self.robot, self.surface, method=self.lp_method, tail_force_margin=self.tail_margin)
+        return FlipMachine(self.robot, self.surface, policy, self.flip_cfg)
+
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_battery(self, msg: BatteryState):
+        if math.isfinite(msg.voltage) and 0.0 < msg.voltage < 100.0:
+            self.battery = (float(msg.voltage), self.now())
+        else:
+            self.diag.error(f"battery voltage {msg.voltage} rejected", "rejected_battery")
+
+    # -- control cycle -----------------------------------------------------------
+    def measurement(self, msgs) -> Measurement | None:
+        c, att, js = msgs["contact"], msgs["att"], msgs["joints"]
+        if att is None or js is None:
+            return None
+        if len(js.position) != 6 or len(js.velocity) != 6:
+            self.diag.error("joint state is not six hips", "rejected_joint_state")
+            return None
+        t = stamp_ns(c.header.stamp) * 1e-9
+        v, v_t = self.battery
+        m = Measurement(t=t, pitch=att.pitch, pitch_rate=att.pitch_rate, pitch_acceleration=att.pitch_acceleration,
+                        hip_angle=np.asarray(js.position, float), hip_speed=np.asarray(js.velocity, float),
+                        battery_voltage=v, in_contact=np.asarray(c.in_contact, bool), rear_toe_stuck=c.rear_toe_stuck)
+        values = np.concatenate(([m.pitch, m.pitch_rate, m.pitch_acceleration, m.battery_voltage], m.hip_angle, m.hip_speed))
+        if not np.all(np.isfinite(values)):
+            self.diag.error("non-finite attitude, joint state or battery: zero torque", "rejected_nonfinite")
+            return None
+        now = self.now()
+        stale = [n for n, ts in (("attitude", stamp_ns(att.header.stamp) * 1e-9), ("joint_states", stamp_ns(js.header.stamp) * 1e-9))
+                 if now - ts > self.input_timeout]
+        if now - v_t > 1.0:
+            stale.append("battery")
+        if stale:
+            self.diag.error(f"stale input(s) {', '.join(stale)}: zero torque", "rejected_stale")
+            return None
+        return m
+
+    def on_sample(self, msgs, exact):
+        stamp = msgs["contact"].header.stamp
+        m = self.measurement(msgs)
+        if m is None:
+            if self.goal is not None and not self.machine.done:
+                self.machine.cancel(self.now(), "inputs stale or invalid")
+            self.publish_safe(stamp)
+            self.finish_if_done()
+            return
+        self.last = m
+        o = msgs["att"].orientation
+        self.up_z = rotate((o.w, o.x, o.y, o.z), (0.0, 0.0, 1.0))[2]  # base_link z in the world
+        # At rest: the pitch rate, low-passed (50 ms) against gyro noise, stays small for 0.2 s.
+        self.rate_lp += (m.pitch_rate - self.rate_lp) * min(1.0, 0.002 / 0.05)
+        self.rest_since = (self.rest_since or m.t) if abs(self.rate_lp) < 0.05 else None
+        out = self.machine.step(m)
+        self.publish(stamp, out)
+        self.diag.tick()
+        if self.goal is not None:
+            fb = SelfRight.Feedback(phase=int(out.phase), phase_name=out.phase.name, pitch=m.pitch, thrusts=out.thrust_count)
+            self.goal.publish_feedback(fb)
+            if self.goal.is_cancel_requested and not self.machine.done:
+                self.machine.cancel(m.t, "canceled")
+        self.finish_if_done()
+
+    def publish(self, stamp, out):
+        msg = HipTorque(motor_torque=out.motor_torque, pair_torque=out.motor_torque.reshape(3, 2).sum(1))
+        msg.header.stamp = stamp
+        th = out.thrust
+        if th is not None:
+            msg.contact_model = th.contact_model
+            msg.predicted_pitch_acceleration = float(np.nan_to_num(th.predicted_pitch_acceleration))
+            msg.predicted_tail_normal_force = float(np.nan_to_num(th.predicted_tail_normal_force))
+            msg.active_constraints = th.active_constraints
+            msg.fallback = not th.ok
+            msg.status = th.status
+            msg.solve_time = th.solve_time
+            if not th.ok:
+                self.diag.error(f"maximal thrust unavailable ({th.status}): safe hold", "lp_fallbacks")
+            self.diag.values["lp_solve_time_us"] = th.solve_time * 1e6
+        else:
+            msg.status = "pd" if out.phase not in (Phase.IDLE, Phase.FLIPPED) else "idle"
+        self.pub_torque.publish(msg)
+        st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
+                       max_pitch=out.max_pitch, controller=self.controller)
+        st.header.stamp = stamp
+        self.pub_state.publish(st)
+
+    def publish_safe(self, stamp):
+        msg = HipTorque(fallback=True, status="invalid or stale inputs")
+        msg.header.stamp = stamp
+        self.pub_torque.publish(msg)
+
+    # -- action --------------------------------------------------------------------
+    def on_goal(self, goal: SelfRight.Goal):
+        why = self.refusal(goal)
+        if why:
+            self.get_logger().warn(f"self_right goal refused: {why}")
+            return GoalResponse.REJECT
+        # Start now, before the acceptance is answered: the attempt begins at the
+        # next sample whatever the executor's scheduling (reproducible in lockstep).
+        controller = goal.controller or self.controller
+        if controller != self.controller:
+            self.controller = controller
+            self.machine = self.make_machine(controller)
+        self.t_goal = self.last.t
+        self.machine.start(self.t_goal, goal.max_thrusts or None)
+        self.goal = _PendingGoal()
+        return GoalResponse.ACCEPT
+
+    def refusal(self, goal) -> str:
+        if self.goal is not None:
+            return "a flip is already running"
+        if goal.controller and goal.controller not in CONTROLLERS:
+            return f"unknown controller {goal.controller!r}"
+        m = self.last
+        if m is None:
+            return "no sensor data yet"
+        if self.up_z > -0.7 or abs(m.pitch) > 0.2:
+            return f"not lying upside down and flat (pitch {m.pitch:.2f} rad, body z up-component {self.up_z:.2f})"
+        if self.rest_since is None or m.t - self.rest_since < 0.2:
+            return "not at rest"
+        return ""
+
+    async def execute(self, goal_handle):
+        self.goal = goal_handle
+        self._done_future = rclpy.task.Future()
+        self.finish_if_done()
+        await self._done_future
+        t0 = self.t_goal
+        a = self.machine
+        res = SelfRight.Result(success=a.phase == Phase.FLIPPED, thrusts=a.a.thrusts, max_pitch=a.a.max_pitch,
+                               duration=(self.last.t - t0) if self.last else 0.0, message=a.a.message)
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif res.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        self.goal = None
+        self.machine.phase = Phase.IDLE
+        return res
+
+    def finish_if_done(self):
+        if self.goal is not None and self.machine.done and self._done_future is not None and not self._done_future.done():
+            self._done_future.set_result(True)
+
+
+def main(args=None):
+    raise SystemExit(main_for(ThrustOptimizerNode, args))
+
+
+if __name__ == "__main__":
+    main()

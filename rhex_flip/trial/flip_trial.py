@@ -1,0 +1,87 @@
+"""flip_trial: one recorded, simulated self-righting trial, from the installed executables.
+
+Brings up rhex_sim and the four controller nodes (separate processes by
+default, --single-process in this one), records every topic of the suite to
+a rosbag2 bag (MCAP), sends the SelfRight goal, shows the phases as they
+come, writes the report figures into the bag's folder and prints a summary.
+Exit 0 when the trial ran, whatever its outcome; 2 when it could not run.
+Ctrl-C stops early and still leaves a valid bag.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+
+from rhex_flip.model.params import ParameterError, surface_path
+from rhex_flip.trial.report import write_report
+from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="flip_trial", description=__doc__.split("\n")[0])
+    p.add_argument("--surface", default="linoleum", help="a file of config/surfaces (default linoleum)")
+    p.add_argument("--controller", default="model_based", choices=("model_based", "open_loop"))
+    p.add_argument("--seed", type=int, default=1, help="seed of the simulator's noise (default 1)")
+    p.add_argument("--sim-params", help="sim-only YAML (section sim:, optional override:) for model-mismatch studies")
+    p.add_argument("--bag", help="bag folder to create (default trials/<surface>_<controller>_s<seed>_<time>)")
+    p.add_argument("--realtime", action="store_true", help="step on the wall clock (default: lockstep on sim time)")
+    p.add_argument("--single-process", action="store_true", help="run the five nodes in this process")
+    p.add_argument("--max-thrusts", type=int, default=0, help="give up after this many thrusts (0: node default)")
+    p.add_argument("--no-report", action="store_true", help="skip the figures")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object, the last line")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        surface_path(args.surface)
+    except ParameterError as exc:
+        print(f"flip_trial: {exc}", file=sys.stderr)
+        return 2
+    stop = {"requested": False}
+
+    def on_sigint(signum, frame):
+        if stop["requested"]:
+            raise KeyboardInterrupt
+        stop["requested"] = True
+        print("\nflip_trial: stopping (Ctrl-C again to abort at once); closing the bag", file=sys.stderr)
+
+    signal.signal(signal.SIGINT, on_sigint)
+    signal.signal(signal.SIGTERM, on_sigint)
+    opts = TrialOptions(surface=args.surface, controller=args.controller, seed=args.seed,
+                        sim_params_file=args.sim_params, bag=args.bag, realtime=args.realtime,
+                        single_process=args.single_process, max_thrusts=args.max_thrusts)
+
+    def progress(phase, max_pitch, thrusts, t):
+        print(f"  t={t:6.3f} s  {phase:<10s} max pitch {max_pitch:5.2f} rad  thrusts {thrusts}", file=sys.stderr)
+
+    print(f"flip_trial: {args.surface}, {args.controller}, seed {args.seed}, "
+          f"{'real time' if args.realtime else 'lockstep'}, "
+          f"{'one process' if args.single_process else 'separate processes'}", file=sys.stderr)
+    try:
+        s = run_trial(opts, progress=progress, stop=lambda: stop["requested"])
+    except TrialError as exc:
+        print(f"flip_trial: the trial could not run: {exc}", file=sys.stderr)
+        return 2
+    out = s.as_dict()
+    if not args.no_report:
+        try:
+            rep = write_report(s.bag)
+            out["figures"] = rep.get("figures", [])
+        except Exception as exc:  # the trial ran; a report failure must not hide its outcome
+            print(f"flip_trial: report failed: {exc}", file=sys.stderr)
+    verdict = "FLIPPED" if s.success else "did not flip"
+    print(f"{verdict}: {s.thrusts} thrust(s), max pitch {s.max_pitch:.3f} rad, "
+          f"flip time {s.flip_time if s.flip_time is None else round(s.flip_time, 3)} s, "
+          f"tail lifted during a thrust: {s.tail_lifted}, {s.message}")
+    print(f"bag: {s.bag}" + (f"  figures: {s.bag}/*.png" if out.get("figures") else ""))
+    if args.json:
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

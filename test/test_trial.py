@@ -1,0 +1,129 @@
+"""Flip trials end to end: the five nodes (in this process, or as the installed
+executables), lockstep on sim time, recorded to a bag that two readers open."""
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ament_index_python.packages import get_package_prefix
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from rhex_flip.model.motor import motor_torque_limits
+from rhex_flip.model.params import load_robot
+from rhex_flip.trial.bag_io import load_trial
+from rhex_flip.trial.runner import TrialOptions, run_trial
+
+FAST_TOPICS = ["/imu/data_raw", "/imu/data", "/joint_states", "/motor/duty", "/rhex/hip_torque", "/rhex/attitude",
+               "/rhex/toe_contact", "/rhex/flip_state", "/rhex/ground_truth", "/clock"]
+
+
+@pytest.fixture(scope="module")
+def linoleum_trial(tmp_path_factory):
+    bag = tmp_path_factory.mktemp("trial") / "linoleum"
+    summary = run_trial(TrialOptions(surface="linoleum", single_process=True, bag=str(bag)))
+    return summary
+
+
+def test_linoleum_model_based_flips_in_one_thrust(linoleum_trial):
+    s = linoleum_trial
+    assert s.success, s.message
+    assert s.thrusts == 1
+    assert s.max_pitch > 1.37
+
+
+def test_every_commanded_torque_within_motor_limits_at_that_speed(linoleum_trial):
+    robot = load_robot()
+    with AnyReader([Path(linoleum_trial.bag)]) as r:
+        def by_stamp(topic):
+            out = {}
+            for c, _, raw in r.messages(connections=[c for c in r.connections if c.topic == topic]):
+                m = r.deserialize(raw, c.msgtype)
+                out[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = m
+            return out
+        torque, joints, battery = by_stamp("/rhex/hip_torque"), by_stamp("/joint_states"), by_stamp("/battery")
+    v_times = np.array(sorted(battery))
+    checked = 0
+    for stamp, cmd in torque.items():
+        js = joints.get(stamp)
+        assert js is not None, "every torque command answers a joint state sample"
+        tau = np.asarray(cmd.motor_torque)
+        assert np.all(np.isfinite(tau))
+        v = battery[v_times[max(0, np.searchsorted(v_times, stamp, side="right") - 1)]].voltage
+        lo, hi = motor_torque_limits(robot, np.asarray(js.velocity), v)
+        assert np.all(tau >= lo - 1e-9) and np.all(tau <= hi + 1e-9), (stamp, tau, lo, hi)
+        checked += 1
+    assert checked > 300
+
+
+def test_bag_holds_every_topic_at_its_rate_for_rosbags_and_mcap(linoleum_trial):
+    bag = Path(linoleum_trial.bag)
+    trial = load_trial(bag)  # rosbags
+    for topic in FAST_TOPICS:
+        st = trial.topics[topic]
+        assert st.count > 400, topic
+        assert st.rate == pytest.approx(500.0, rel=0.02), (topic, st.rate)
+    assert trial.topics["/battery"].count > 0 and trial.topics["/diagnostics"].count > 0
+    counts = {}
+    with open(next(bag.glob("*.mcap")), "rb") as f:  # independently: mcap + mcap-ros2-support
+        for schema, channel, message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=FAST_TOPICS + ["/battery"]):
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/rhex/flip_state":
+                assert decoded.controller == "model_based"
+    assert counts == {t: trial.topics[t].count for t in FAST_TOPICS + ["/battery"]}
+
+
+def test_same_seed_same_trial_in_separate_processes(linoleum_trial, tmp_path):
+    """The installed executables as five processes (what ros2 run starts) flip the same way."""
+    s = run_trial(TrialOptions(surface="linoleum", bag=str(tmp_path / "procs")))
+    assert s.success and s.thrusts == linoleum_trial.thrusts
+    assert s.max_pitch == pytest.approx(linoleum_trial.max_pitch, abs=1e-6)
+
+
+def flip_trial_exe():
+    return str(Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "flip_trial")
+
+
+def test_flip_trial_json_summary_is_the_last_line(tmp_path):
+    out = subprocess.run([flip_trial_exe(), "--single-process", "--controller", "open_loop", "--no-report",
+                          "--bag", str(tmp_path / "ol"), "--json"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    for key in ("surface", "controller", "success", "thrusts", "max_pitch", "flip_time", "tail_lifted", "bag"):
+        assert key in summary
+    assert summary["controller"] == "open_loop" and summary["success"] is False
+    assert Path(summary["bag"]).is_dir()
+
+
+def test_flip_trial_refuses_unknown_surface_with_clear_message(tmp_path):
+    out = subprocess.run([flip_trial_exe(), "--surface", "moon_dust", "--bag", str(tmp_path / "x")],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "moon_dust" in out.stderr and "linoleum" in out.stderr
+
+
+def test_sigint_mid_trial_leaves_a_bag_with_every_message_up_to_the_stop(tmp_path):
+    bag = tmp_path / "cut"
+    proc = subprocess.Popen([flip_trial_exe(), "--no-report", "--bag", str(bag)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and "THRUST_I" not in (line := proc.stderr.readline()):
+        assert line or proc.poll() is None, "flip_trial ended before the thrust"
+    os.killpg(proc.pid, signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 0
+    trial = load_trial(bag)
+    imu, duty = trial.topics["/imu/data_raw"], trial.topics["/motor/duty"]
+    assert imu.count > 300
+    # Every sample up to the stop is there: no gap in the 500 Hz stream.
+    with AnyReader([bag]) as r:
+        stamps = sorted(r.deserialize(raw, c.msgtype).header.stamp.nanosec + r.deserialize(raw, c.msgtype).header.stamp.sec * 10**9
+                        for c, _, raw in r.messages(connections=[c for c in r.connections if c.topic == "/imu/data_raw"]))
+    gaps = np.diff(stamps)
+    assert gaps.max() <= 2_000_000 + 1000, gaps.max()
+    assert abs(duty.count - imu.count) <= 2
