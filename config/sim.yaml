@@ -124,7 +124,9 @@
       # The paper gives no noise figures. Defaults are those of a typical
       # MEMS IMU of the robot's era (2002-2004): an Analog Devices ADXRS-class
       # yaw-rate gyro and an ADXL-class accelerometer. White noise is given as
-      # a density; a sample of period dt has sigma = density / sqrt(dt).
+      # a one-sided density (data-sheet convention), band-limited at the
+      # Nyquist frequency: a sample of period dt has sigma = density /
+      # sqrt(2 dt) (gyro: 0.014 rad/s at 500 Hz).
       # The constant bias is drawn once per reset (sigma given); the bias
       # random walk adds sigma_walk * sqrt(dt) per sample.
       gyro_noise_density: 8.7e-4      # [rad/s/sqrt(Hz)] 0.05 deg/s/sqrt(Hz)

@@ -8,6 +8,7 @@ An incline of angle theta is gravity tilted by theta.
 import math
 
 import mujoco
+import numpy as np
 import pytest
 
 from rhex_flip.model.params import load_robot, load_surface
@@ -82,3 +83,60 @@ def test_toe_friction_is_the_surfaces_not_the_bodys():
     body, _ = incline_run("body", between, ROBOT.m, hold=0.3)
     assert toe[-1] - toe[0] > 1e-3
     assert abs(body[-1] - body[0]) < 1e-5
+
+
+def _tail_pivot_ode(alpha0: float, t_end: float):
+    """Independent reference: a rigid body (m, I) on its tail corner (-d, -h), Coulomb friction mu_b.
+
+    The paper's sliding-body contact (Sec. III-E) without legs: unknowns x_c''
+    (corner), alpha'', N, F per instant; sticking while |F| <= mu N, else F = -mu N sign(x_c').
+    """
+    from scipy.integrate import solve_ivp
+
+    m, inertia, d, h, mu = ROBOT.m, ROBOT.I, ROBOT.d, ROBOT.h, SURFACE.mu_b
+
+    def accelerations(a, ad, xcd):
+        xr, zr = d * math.cos(a) - h * math.sin(a), d * math.sin(a) + h * math.cos(a)   # COM from corner
+        rows = [[m, -m * zr, 0.0, -1.0], [0.0, m * xr, -1.0, 0.0], [0.0, inertia, xr, -zr]]
+        rhs = [m * xr * ad ** 2, m * zr * ad ** 2 - m * G, 0.0]
+
+        def solve(last):
+            return np.linalg.solve(np.array(rows + [last]), np.array(rhs + [0.0]))
+        if abs(xcd) > 1e-9:
+            return solve([0.0, 0.0, mu * np.sign(xcd), 1.0])
+        stuck = solve([1.0, 0.0, 0.0, 0.0])
+        if abs(stuck[3]) <= mu * stuck[2]:
+            return stuck
+        return solve([0.0, 0.0, -mu * np.sign(stuck[3]), 1.0])
+
+    def f(_, y):
+        a, ad, _, xcd = y
+        acc = accelerations(a, ad, xcd)
+        return [ad, acc[1], xcd, acc[0]]
+    return solve_ivp(f, (0.0, t_end), [alpha0, 0.0, 0.0, 0.0], max_step=2e-4, rtol=1e-9, atol=1e-12,
+                     dense_output=True).sol
+
+
+def test_body_falling_on_its_sliding_tail_follows_coulomb_dynamics():
+    """MuJoCo's sliding contact chatters per physics step, but the motion is Coulomb's."""
+    alpha0 = 0.6
+    reference = _tail_pivot_ode(alpha0, 0.2)
+    m = mujoco.MjModel.from_xml_string(contact_probe_mjcf(ROBOT, SURFACE, PARAMS, "body", ROBOT.m,
+                                                          pitch_inertia=ROBOT.I))
+    d = mujoco.MjData(m)
+    d.qpos[2] = alpha0
+    mujoco.mj_kinematics(m, d)
+    g = m.geom("probe").id
+
+    def corner():
+        return d.geom_xpos[g] + d.geom_xmat[g].reshape(3, 3) @ np.array([-ROBOT.d, 0.0, -ROBOT.h])
+    d.qpos[1] = -corner()[2]
+    mujoco.mj_forward(m, d)
+    x0 = corner()[0]
+    for t in (0.05, 0.1, 0.15, 0.2):
+        mujoco.mj_step(m, d, nstep=int(round((t - d.time) / m.opt.timestep)))
+        alpha, rate, slide, _ = reference(t)
+        assert d.qpos[2] == pytest.approx(alpha, abs=3e-3)
+        assert d.qvel[2] == pytest.approx(rate, rel=0.01, abs=0.02)
+        assert corner()[0] - x0 == pytest.approx(slide, abs=5e-4)
+    assert abs(slide) > 0.02   # it did slide, several cm

@@ -76,8 +76,8 @@ def test_imu_white_noise_and_bias_have_the_configured_size():
     sim, out = rest_samples(params, seed=3)
     gyro = np.array([s.gyro - s.truth.angular_velocity for s in out])
     accel = np.array([s.accel for s in out])
-    np.testing.assert_allclose(gyro.std(0), params.gyro_noise_density / math.sqrt(DT), rtol=0.1)
-    np.testing.assert_allclose(accel.std(0), params.accel_noise_density / math.sqrt(DT), rtol=0.1)
+    np.testing.assert_allclose(gyro.std(0), params.gyro_noise_density / math.sqrt(2 * DT), rtol=0.1)
+    np.testing.assert_allclose(accel.std(0), params.accel_noise_density / math.sqrt(2 * DT), rtol=0.1)
     # constant bias: the mean offset is the drawn bias (rest: true rate ~0, specific force (0, 0, -g))
     np.testing.assert_allclose(gyro.mean(0), sim._gyro.bias, atol=3 * gyro.std(0).max() / math.sqrt(len(out)))
     np.testing.assert_allclose(accel.mean(0) - [0.0, 0.0, -9.81], sim._accel.bias, atol=0.01)
@@ -125,11 +125,13 @@ def test_ground_truth_toe_flags_separate_sliding_from_sticking():
     sim = Simulator(ROBOT, PARAMS, SURFACE, seed=0)
     s = sim.sample()
     assert s.truth.pair_contact.all() and s.truth.pair_stuck.all()   # at rest: every toe stuck
-    slid = False
+    front_back = False
     for _ in range(40):
         sim.step(-np.ones(6))
         g = sim.sample().truth
         assert np.all(g.toe_stuck <= g.toe_contact)
         assert np.all(g.pair_stuck <= g.pair_contact)
-        slid |= bool(np.any(g.toe_contact & ~g.toe_stuck & (g.toe_slip_speed > PARAMS.stuck_speed)))
-    assert slid
+        assert np.all(g.toe_slip_speed[~g.toe_contact] == 0.0)
+        assert np.all(np.abs(g.toe_slip_velocity) <= g.toe_slip_speed + 1e-12)
+        front_back |= bool(np.any(g.toe_contact[4:] & (g.toe_slip_velocity[4:] < -PARAMS.stuck_speed)))
+    assert front_back   # the front toes slide backward under thrust (Sec. VI-D)

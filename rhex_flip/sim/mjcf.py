@@ -159,18 +159,27 @@ def build_mjcf(robot: RobotParams, surface: SurfaceParams, sim: SimParams) -> st
 
 
 def contact_probe_mjcf(robot: RobotParams, surface: SurfaceParams, sim: SimParams, kind: str,
-                       load: float, gravity=(0.0, 0.0, -9.81)) -> str:
+                       load: float, gravity=(0.0, 0.0, -9.81), pitch_inertia: float | None = None) -> str:
     """A calibration world with the robot's exact contact model, for stiction and incline checks.
 
-    kind "body": the body's contact box alone, of mass ``load``.
+    kind "body": the body's contact box alone, of mass ``load``; with
+    ``pitch_inertia`` [kg m^2] it may also pitch (hinge "pitch" about y,
+    positive nose-up as the paper's alpha: the box's -z face is its contact
+    face here, the robot's is +z upside down).
     kind "toe": a sled of mass ``load`` on one vertical leg: the robot's radial
     spring, damper, toe mass and toe contact sphere (radial_leg_xml), the hip
     locked.
-    Both move in the x-z plane (slides x, z) with tilted ``gravity`` standing
-    in for an incline. Joints: "x", "z" (and "leg_probe" for the toe).
+    Both move in the x-z plane (slides "x", "z"; "leg_probe" for the toe)
+    with tilted ``gravity`` standing in for an incline.
     """
-    planar = ('<joint name="x" type="slide" axis="1 0 0"/><joint name="z" type="slide" axis="0 0 1"/>'
-              f'<inertial pos="0 0 0" mass="{load!r}" diaginertia="{_f(*[1e-3] * 3)}"/>')
+    joints = '<joint name="x" type="slide" axis="1 0 0"/><joint name="z" type="slide" axis="0 0 1"/>'
+    inertia = (1e-3, 1e-3, 1e-3)
+    if pitch_inertia is not None:
+        if kind != "body":
+            raise ValueError("only the body probe pitches")
+        joints += '<joint name="pitch" type="hinge" axis="0 -1 0"/>'
+        inertia = (pitch_inertia, pitch_inertia, pitch_inertia)
+    planar = f'{joints}<inertial pos="0 0 0" mass="{load!r}" diaginertia="{_f(*inertia)}"/>'
     if kind == "body":
         z0, inner = robot.h, body_geom_xml(robot, name="probe")
         pair = pair_xml(sim, "probe", surface.mu_b, sim.body_friction_timeconst)

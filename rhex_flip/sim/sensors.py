@@ -17,8 +17,10 @@ class InertialAxis3:
     """Three axes of a MEMS rate or acceleration sensor: white noise, constant bias, bias random walk.
 
     reading = truth + b0 + w_k + n_k, with b0 ~ N(0, bias_sigma) drawn at
-    reset, w_{k+1} = w_k + bias_walk sqrt(dt) N(0, 1) and n_k ~ N(0,
-    noise_density / sqrt(dt)) (a density [unit/sqrt(Hz)] sampled at 1/dt).
+    reset, w_{k+1} = w_k + bias_walk sqrt(dt) N(0, 1) and n_k ~ N(0, sigma):
+    noise_density [unit/sqrt(Hz)] is one-sided, as on data sheets, and the
+    output is band-limited at the Nyquist frequency 1/(2 dt), so sigma =
+    noise_density sqrt(1 / (2 dt)).
     """
 
     def __init__(self, noise_density: float, bias_sigma: float, bias_walk: float, rng: np.random.Generator):
@@ -36,7 +38,7 @@ class InertialAxis3:
         """One sample of period dt [s]; advances the bias random walk by dt."""
         draws = self.rng.standard_normal(6)
         self.bias = self.bias + self.bias_walk * math.sqrt(dt) * draws[:3]
-        return truth + self.bias + (self.noise_density / math.sqrt(dt)) * draws[3:]
+        return truth + self.bias + (self.noise_density / math.sqrt(2.0 * dt)) * draws[3:]
 
 
 class HipEncoders:

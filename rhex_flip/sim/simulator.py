@@ -66,7 +66,9 @@ class GroundTruth:
     leg_compression: radial compression of each leg [m] (> 0 shorter);
     tail_normal_force: sum of the normal forces on the body's contacts [N] (the paper's F_zc);
     toe_normal_force (6,) [N]; toe_slip_speed (6,): tangential speed of each
-    touching toe's contact point [m/s] (0 when not touching);
+    touching toe's contact point [m/s]; toe_slip_velocity (6,): its world-x
+    component, positive forward (the paper's front toes slide backward, the
+    rear toes forward); both 0 when the toe does not touch;
     toe_contact (6,), toe_stuck (6,): touching; touching and slipping slower
     than sim.stuck_speed;
     pair_contact (3,), pair_stuck (3,): rear, middle, front pair: a toe of the
@@ -86,6 +88,7 @@ class GroundTruth:
     tail_normal_force: float
     toe_normal_force: np.ndarray
     toe_slip_speed: np.ndarray
+    toe_slip_velocity: np.ndarray
     toe_contact: np.ndarray
     toe_stuck: np.ndarray
     pair_contact: np.ndarray
@@ -350,8 +353,8 @@ class Simulator:
         return Sample(t=t, gyro=gyro, accel=accel, hip_angle=angle, hip_velocity=velocity,
                       hip_torque=torque, battery_voltage=float(v_meas), truth=self._ground_truth())
 
-    def _toe_slip(self) -> np.ndarray:
-        """Tangential speed (6,) of each toe sphere's lowest point on the ground plane z = 0.
+    def _toe_slip(self) -> tuple[np.ndarray, np.ndarray]:
+        """World (x, y) velocity (6,), (6,) of each toe sphere's lowest point, on the ground plane z = 0.
 
         From the sphere centre's world velocity v and the leg's angular
         velocity w: the material point at -r z has velocity v + w x (-r z),
@@ -359,7 +362,7 @@ class Simulator:
         """
         vw = self.data.sensordata[self._toe_vel_idx]
         r = self.sim_params.toe_radius
-        return np.hypot(vw[:, 0] - r * vw[:, 3], vw[:, 1] + r * vw[:, 2])
+        return vw[:, 0] - r * vw[:, 3], vw[:, 1] + r * vw[:, 2]
 
     def _ground_truth(self) -> GroundTruth:
         d, sp, b = self.data, self.sim_params, self._base
@@ -376,8 +379,10 @@ class Simulator:
 
         toe_fn = self._normal_impulse[1:].copy()
         contact = toe_fn > 0.0
-        slip = self._toe_slip()
-        slip[~contact] = 0.0
+        slip_x, slip_y = self._toe_slip()
+        slip_x[~contact] = 0.0
+        slip_y[~contact] = 0.0
+        slip = np.hypot(slip_x, slip_y)
         stuck = contact & (slip < sp.stuck_speed)
         c2, s2 = contact.reshape(3, 2), stuck.reshape(3, 2)
         pair_contact = c2[:, 0] | c2[:, 1]
@@ -388,6 +393,7 @@ class Simulator:
             orientation=d.xquat[b].copy(), angular_velocity=cvel[:3] @ rot,
             hip_angle=physical.wrap_angle(d.qpos[self._hip_q]), hip_velocity=d.qvel[self._hip_v],
             leg_compression=d.qpos[self._leg_q],
-            tail_normal_force=float(self._normal_impulse[0]), toe_normal_force=toe_fn, toe_slip_speed=slip,
+            tail_normal_force=float(self._normal_impulse[0]), toe_normal_force=toe_fn,
+            toe_slip_speed=slip, toe_slip_velocity=slip_x,
             toe_contact=contact, toe_stuck=stuck, pair_contact=pair_contact, pair_stuck=pair_stuck,
             supply_voltage=float(self.supply_voltage))
