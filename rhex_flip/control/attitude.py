@@ -31,7 +31,10 @@ class AttitudeConfig:
     accel_cutoff: float = 20.0       # [Hz] cut-off of the pitch-acceleration differentiator
     impact_accel: float = 25.0       # [m/s^2] |accel| above this while falling marks a collision
     falling_rate: float = -0.5       # [rad/s] a pitch rate below this within impact_window before: falling
-    reset_window: float = 0.25       # [rad] a kinematic pitch this far from the estimate is refused
+    reset_window: float = 0.04       # [rad] a kinematic pitch this far from the estimate is refused.
+    #   The kinematic pitch assumes rigid legs with the tail and a toe down; right after a collision
+    #   the front legs are compressed by up to ~5 cm (1900 N/m each), which over the 0.47 m tail-to-
+    #   front-hip lever reads ~0.1 rad too high. Only small (drift-sized) corrections are trusted.
     reset_hold: float = 0.05         # [s] after an impact, resets are applied for this long
     impact_window: float = 0.1       # [s] how recent the fall must be for a spike to count as a collision
 
@@ -63,6 +66,7 @@ class AttitudeEstimator:
         self._accel_f = 0.0
         self._since_impact = math.inf
         self._since_fall = math.inf
+        self._impact_reset_done = False
         self.resets = 0
         self.impacts = 0
 
@@ -117,12 +121,20 @@ class AttitudeEstimator:
         if np.linalg.norm(accel) > cfg.impact_accel and self._since_fall <= cfg.impact_window:
             if self._since_impact > cfg.reset_hold:
                 self.impacts += 1
+                self._impact_reset_done = False
             self._since_impact = 0.0
         else:
             self._since_impact += dt
         reset = False
-        if kinematic_pitch is not None and math.isfinite(kinematic_pitch) and (at_rest or self._since_impact <= cfg.reset_hold):
-            reset = self.reset_pitch(kinematic_pitch)
+        if kinematic_pitch is not None and math.isfinite(kinematic_pitch):
+            if at_rest:
+                reset = self.reset_pitch(kinematic_pitch)
+            elif self._since_impact <= cfg.reset_hold and not self._impact_reset_done:
+                # One reset per collision, at its first accepted sample: the front legs
+                # have barely compressed then. Repeated resets while they compress would
+                # walk the estimate by up to reset_window every sample.
+                reset = self.reset_pitch(kinematic_pitch)
+                self._impact_reset_done = reset
 
         rate = quat.paper_pitch_rate(self.q, omega) if reset else rate_now
         if self._prev_rate is not None:

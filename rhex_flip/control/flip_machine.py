@@ -103,11 +103,20 @@ class FlipConfig:
     preload_time: float = 0.04       # [s] Pose II: toes pressed into the ground before thrust
     preload_angle: float = 0.06      # [rad] Pose II target past touch-down
     impact_gamma_front: float = math.pi / 2  # front toe angle at impact: vertical leg
-    impact_clearance: float = 0.01   # [m] middle and rear toes this far above the ground at impact
+    impact_clearance: float = 0.03   # [m] middle and rear toes this far above the ground at impact:
+    #   clear of the ground while the front legs compress (paper Sec. V-E: their premature contact
+    #   during compression does negative work); they reach down again on decompression.
+    descent_gain: float = 0.5        # [-] share of kp, kd for the descent PD: the legs whirling from the
+    #   thrust are brought to the pre-impact pose gently, since their reaction torque on the body
+    #   speeds up the fall (paper Sec. V-E, the "sharp drops" after each thrust).
+    reach_torque: float = 3.0        # [N m] per motor, on decompression: middle and rear legs not yet on
+    #   the ground are swung toes-down (negative tau; the reaction on the body is nose-up) to meet it.
     flip_margin: float = 0.05        # [rad] past the tail-corner tip-over pitch -> FLIPPED
     rest_rate: float = 0.05          # [rad/s] |pitch rate| below this counts as at rest
     min_apex_gain: float = 0.005     # [rad] an apex no higher than the last one + this ends the attempt
     abort_pitch: float = -0.35       # [rad] nose-down beyond this aborts
+    stale_timeout: float = 0.05      # [s] a gap this long between measurements (or one going back in
+    #   time) aborts: torques computed from a stale state are not safe during a thrust.
 
 
 @dataclass
@@ -129,8 +138,10 @@ class _Attempt:
     thrusts: int = 0
     max_pitch: float = 0.0
     last_apex: float = -math.inf
+    t_last: float | None = None
     message: str = ""
     pose_i: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    touched: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=bool))  # legs down in this fallback
 
 
 class FlipMachine:
@@ -170,6 +181,15 @@ class FlipMachine:
     def step(self, m: Measurement) -> Output:
         """Advance the machine with one measurement; returns the torques to apply now."""
         a, cfg = self.a, self.cfg
+        if self.phase not in DONE_PHASES:
+            last, a.t_last = a.t_last, m.t
+            finite = all(math.isfinite(x) for x in (m.t, m.pitch, m.pitch_rate))
+            if not finite:
+                a.message = "non-finite measurement"
+                self._enter(Phase.ABORTED, m.t if math.isfinite(m.t) else a.t_phase)
+            elif last is not None and not 0.0 <= m.t - last <= cfg.stale_timeout:
+                a.message = f"stale measurement: {m.t - last:.3f} s since the last (limit {cfg.stale_timeout} s)"
+                self._enter(Phase.ABORTED, m.t)
         if self.phase not in DONE_PHASES:
             a.max_pitch = max(a.max_pitch, m.pitch)
             if m.pitch >= self.tip_over_pitch + cfg.flip_margin:
@@ -263,6 +283,7 @@ class FlipMachine:
     def _on_collision(self, m):
         if m.pitch_rate > 0.0:  # decompression: renewed thrust with middle and rear legs
             self.a.thrusts += 1
+            self.a.touched = np.zeros(3, dtype=bool)
             self._enter(Phase.FALLBACK, m.t)
             self.policy.begin(m, Phase.FALLBACK)
             return self._thrust(m, Phase.FALLBACK)
@@ -275,19 +296,35 @@ class FlipMachine:
             self._enter(Phase.APEX, m.t)
             return self._on_apex(m)
         active = np.asarray(m.in_contact, dtype=bool).copy()
+        reach = np.zeros(3, dtype=bool)
         if phase == Phase.FALLBACK:
             active[2] = False  # the vertical front leg takes the impact passively
-        if not active.any():
+            # Middle and rear toes were held clear during the compression; while
+            # their hips can still reach the ground and the toe is ahead of or
+            # under the hip, swing them down to it so they can thrust.
+            gamma = kin.toe_angles(m.pitch, m.pair_angle())
+            _, z_b = kin.com_from_tail(self.robot, m.pitch)
+            reachable = kin.legs_reach(self.robot, m.pitch, z_b) & (gamma < math.pi / 2)
+            reach[:2] = reachable[:2] & ~active[:2] & ~self.a.touched[:2]
+            self.a.touched |= active
+        if not active.any() and not reach.any():
             self._enter(Phase.ASCENT, m.t)
             return self._on_ascent(m)
+        if not active.any():
+            return np.repeat(np.where(reach, -self.cfg.reach_torque, 0.0), 2), None
         cmd = self.policy.thrust(m, active, phase)
         if not cmd.ok or not np.all(np.isfinite(cmd.pair_torque)):
+            # No consistent model or empty T(q) (e.g. a toe that the kinematics
+            # still counts as down has left the ground): command nothing this
+            # cycle. The legs coast; a PD hold would brake legs spinning at tens
+            # of rad/s and its reaction torque would take pitch momentum.
             cmd.ok = False
             cmd.pair_torque = np.zeros(3)
-            return self._pd(m, np.repeat(m.pair_angle(), 2), gain=0.25), cmd
+            return np.zeros(6), cmd
         # Legs in flight get no torque (the policy gives them none): they coast,
         # since braking or swinging them would take pitch momentum from the body.
-        return np.repeat(np.where(active, cmd.pair_torque, 0.0) / 2.0, 2), cmd
+        pair = np.where(active, cmd.pair_torque / 2.0, np.where(reach, -self.cfg.reach_torque, 0.0))
+        return np.repeat(pair, 2), cmd
 
     def _pre_impact_targets(self) -> np.ndarray:
         """Fixed hip angles for the fall (Sec. IV-C): the front leg vertical at impact, the
@@ -299,7 +336,7 @@ class FlipMachine:
         return np.repeat(kin.hip_angles(a, gamma), 2)
 
     def _pre_impact_pd(self, m):
-        return self._pd(m, self.pre_impact_phi)
+        return self._pd(m, self.pre_impact_phi, gain=self.cfg.descent_gain)
 
     def _pd(self, m: Measurement, target_phi, gain: float = 1.0) -> np.ndarray:
         err = kin.wrap(np.asarray(target_phi) - m.hip_angle)

@@ -37,6 +37,10 @@ class MaxThrust:
         self.robot, self.surface, self.method = robot, surface, method
         # F_zc >= margin instead of >= 0 (15): the rigid model does not see the
         # compliant legs' stored energy, so a binding F_zc = 0 lets the tail lift.
+        # Measured on the MuJoCo sim (5 seeds): 0 N flips linoleum 3/5 (tail up
+        # 5-9 cm); 15 N flips linoleum, carpet, asphalt, packed dirt 5/5 in one
+        # thrust, the tail still rising 6-9 cm late in the thrust; >= 30 N keeps
+        # the tail down (< 3 mm) but the thrust stalls at ~0.65 rad / ~12 J.
         self.tail_force_margin = tail_force_margin
 
     def begin(self, m: Measurement, phase: Phase) -> None:

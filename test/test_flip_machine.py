@@ -1,0 +1,189 @@
+"""Unit tests of the Fig. 2 state machine with fake measurements and a fake thrust policy."""
+import math
+
+import numpy as np
+import pytest
+
+from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase, ThrustCommand
+from rhex_flip.model import kinematics as kin
+from rhex_flip.model.params import load_robot, load_surface
+
+R = load_robot()
+S = load_surface("linoleum")
+
+
+class FakePolicy:
+    def __init__(self, torque=(-6.0, -6.0, -6.0), ok=True):
+        self.torque, self.ok, self.begun = np.asarray(torque, float), ok, []
+
+    def begin(self, m, phase):
+        self.begun.append(phase)
+
+    def thrust(self, m, active, phase):
+        return ThrustCommand(np.where(active, self.torque, 0.0), ok=self.ok)
+
+
+def meas(t, pitch=0.0, rate=0.0, acc=0.0, phi=None, contact=(True, True, True), stuck=False, v=24.0):
+    phi = np.zeros(6) if phi is None else np.asarray(phi, float)
+    return Measurement(t, pitch, rate, acc, phi, np.zeros(6), v, np.array(contact), stuck)
+
+
+def started(policy=None, cfg=FlipConfig()):
+    fm = FlipMachine(R, S, policy or FakePolicy(), cfg)
+    fm.start(0.0)
+    return fm
+
+
+def to_thrust(fm, t=0.0):
+    """Pose I reached at once (legs at it), then the preload time in Pose II."""
+    phi = np.repeat(fm.a.pose_i, 2)
+    out = fm.step(meas(t, phi=phi))
+    assert fm.phase == Phase.POSE_II
+    while fm.phase == Phase.POSE_II:
+        t += 0.002
+        out = fm.step(meas(t, phi=phi))
+    return out, t
+
+
+def test_start_pose_i_pose_ii_thrust_i():
+    pol = FakePolicy()
+    fm = started(pol)
+    assert fm.phase == Phase.START
+    out = fm.step(meas(0.0, phi=np.zeros(6)))       # far from Pose I: PD toward it
+    assert fm.phase == Phase.POSE_I and out.thrust is None and np.all(np.isfinite(out.motor_torque))
+    out, t = to_thrust(fm, 0.002)
+    assert fm.phase == Phase.THRUST_I and out.thrust_count == 1 and pol.begun == [Phase.THRUST_I]
+    assert t >= FlipConfig().preload_time
+    assert np.allclose(out.motor_torque, -3.0)      # pair torque split over two motors
+
+
+def test_pose_i_timeout_aborts():
+    fm = started()
+    t = 0.0
+    while not fm.done:
+        fm.step(meas(t, phi=np.zeros(6)))
+        t += 0.01
+    assert fm.phase == Phase.ABORTED and "Pose I" in fm.a.message
+
+
+def test_thrust_phases_ascent_apex_descent_collision_fallback():
+    pol = FakePolicy()
+    fm = started(pol, FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    fm.step(meas(t := t + 0.002, 0.2, 4.0, contact=(True, True, False)))
+    assert fm.phase == Phase.THRUST_II
+    fm.step(meas(t := t + 0.002, 0.5, 3.0, contact=(False, False, False)))
+    assert fm.phase == Phase.ASCENT
+    out = fm.step(meas(t := t + 0.002, 0.6, 1.0, contact=(False, False, False)))
+    assert np.all(out.motor_torque == 0.0)          # legs coast in the ascent
+    fm.step(meas(t := t + 0.002, 0.7, -0.01, contact=(False, False, False)))
+    assert fm.phase == Phase.DESCENT and fm.a.last_apex == pytest.approx(0.7)
+    fm.step(meas(t := t + 0.002, 0.5, -3.0, contact=(False, False, False)))
+    assert fm.phase == Phase.DESCENT
+    fm.step(meas(t := t + 0.002, fm.impact_pitch, -3.0, acc=50.0, contact=(False, False, True)))
+    assert fm.phase == Phase.COLLISION and fm.a.thrusts == 1
+    fm.step(meas(t := t + 0.002, fm.impact_pitch - 0.05, -1.0, acc=80.0, contact=(False, False, True)))
+    assert fm.phase == Phase.COLLISION
+    out = fm.step(meas(t := t + 0.002, fm.impact_pitch - 0.06, 0.3, acc=80.0, contact=(True, True, True)))
+    assert fm.phase == Phase.FALLBACK and out.thrust_count == 2 and pol.begun[-1] == Phase.FALLBACK
+    # The vertical front leg takes the impact passively: no front torque in the renewed thrust.
+    assert np.all(out.motor_torque[4:] == 0.0) and np.all(out.motor_torque[:4] < 0.0)
+
+
+def test_fallback_reaches_down_with_legs_clear_of_the_ground():
+    fm = started(FakePolicy(), FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    fm.a.last_apex = 0.6
+    fm._enter(Phase.COLLISION, t)
+    phi = fm.pre_impact_phi
+    out = fm.step(meas(t + 0.002, fm.impact_pitch, 0.5, phi=phi, contact=(False, False, True)))
+    assert fm.phase == Phase.FALLBACK
+    assert np.allclose(out.motor_torque[:4], -fm.cfg.reach_torque) and np.all(out.motor_torque[4:] == 0.0)
+
+
+def _bounce(fm, t, apex):
+    """Drive an active thrust to an apex at pitch ``apex``."""
+    fm.step(meas(t := t + 0.002, apex - 0.05, 1.0, contact=(False, False, False)))
+    fm.step(meas(t := t + 0.002, apex, -0.01, contact=(False, False, False)))
+    return t
+
+
+def test_abort_on_max_thrusts():
+    fm = started(FakePolicy(), FlipConfig(max_thrusts=1))
+    _, t = to_thrust(fm)
+    _bounce(fm, t, 0.6)
+    assert fm.phase == Phase.ABORTED and "max 1" in fm.a.message
+
+
+def test_abort_when_apex_does_not_grow():
+    fm = started(FakePolicy(), FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    fm.a.last_apex = 0.65
+    _bounce(fm, t, 0.6)
+    assert fm.phase == Phase.ABORTED and "not above" in fm.a.message
+
+
+def test_abort_on_stale_measurement():
+    fm = started()
+    _, t = to_thrust(fm)
+    fm.step(meas(t + 0.5, 0.1, 2.0))
+    assert fm.phase == Phase.ABORTED and "stale" in fm.a.message
+    fm2 = started()
+    _, t = to_thrust(fm2)
+    fm2.step(meas(t - 0.01, 0.1, 2.0))              # time going backward
+    assert fm2.phase == Phase.ABORTED
+
+
+def test_cancel_and_done():
+    fm = started()
+    _, t = to_thrust(fm)
+    fm.cancel(t, "operator")
+    assert fm.phase == Phase.ABORTED and fm.done and fm.a.message == "operator"
+    out = fm.step(meas(t + 0.002, 0.1, 1.0))
+    assert np.all(np.isfinite(out.motor_torque)) and np.all(np.abs(out.motor_torque) < 2.0)
+
+
+def test_flipped_past_tip_over():
+    fm = started()
+    _, t = to_thrust(fm)
+    fm.step(meas(t + 0.002, fm.tip_over_pitch + fm.cfg.flip_margin + 0.01, 1.0, contact=(True, False, False)))
+    assert fm.phase == Phase.FLIPPED and fm.done
+    assert fm.tip_over_pitch == pytest.approx(math.pi / 2 - math.atan2(R.h, R.d))
+
+
+@pytest.mark.parametrize("bad", ["nan_policy", "failed_policy", "nan_voltage", "nan_speed", "nan_pitch"])
+def test_never_non_finite_torque(bad):
+    pol = FakePolicy(torque=(math.nan, -1.0, math.inf)) if bad == "nan_policy" else FakePolicy(ok=bad != "failed_policy")
+    fm = started(pol)
+    _, t = to_thrust(fm)
+    m = meas(t + 0.002, 0.1, 2.0)
+    if bad == "nan_voltage":
+        m.battery_voltage = math.nan
+    if bad == "nan_speed":
+        m.hip_speed[0] = math.nan
+    if bad == "nan_pitch":
+        m.pitch = math.nan
+    out = fm.step(m)
+    assert out.motor_torque.shape == (6,) and np.all(np.isfinite(out.motor_torque))
+    if bad in ("nan_policy", "failed_policy"):
+        assert not out.thrust.ok and np.all(out.motor_torque == 0.0)   # legs coast, no braking
+    if bad == "nan_pitch":
+        assert fm.phase == Phase.ABORTED
+
+
+def test_torque_within_motor_limits():
+    fm = started(FakePolicy(torque=(-100.0, -100.0, -100.0)))
+    out, _ = to_thrust(fm)
+    from rhex_flip.model.motor import motor_torque_limits
+    lo, hi = motor_torque_limits(R, np.zeros(6), 24.0)
+    assert np.all(out.motor_torque >= lo - 1e-9) and np.all(out.motor_torque <= hi + 1e-9)
+
+
+def test_pre_impact_pose_front_leg_vertical():
+    fm = FlipMachine(R, S, FakePolicy())
+    gamma = kin.toe_angles(fm.impact_pitch, fm.pre_impact_phi[::2])
+    assert gamma[2] == pytest.approx(math.pi / 2)
+    _, z_b = kin.com_from_tail(R, fm.impact_pitch)
+    h = kin.toe_heights(R, fm.impact_pitch, z_b, gamma)
+    assert h[2] == pytest.approx(0.0, abs=1e-9)
+    assert np.allclose(h[:2], fm.cfg.impact_clearance, atol=1e-6) or np.all(h[:2] > 0.0)

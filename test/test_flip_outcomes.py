@@ -1,0 +1,126 @@
+"""Closed-loop outcomes of the paper (Sec. V-VI) on the MuJoCo simulator, via run_flip.
+
+Each row runs the controller cores sample for sample against the simulator
+for several seeds (~0.3-0.6 s wall each). Rows the honest controller does not
+reach are marked xfail(strict=True) with the measured gap, so the gap stays
+visible and a fix shows up as an XPASS failure to be un-marked.
+
+TAIL_MARGIN: the LP's F_zc >= margin (MaxThrust.tail_force_margin). 15 N is
+the value the controller is run with (see the report in the commit log): with
+0 N linoleum flips in only 3 of 5 seeds; with >= 20-30 N the tail stays down
+but no surface flips (~12 J of the 17 J needed).
+"""
+import functools
+
+import numpy as np
+import pytest
+
+from rhex_flip.model.params import load_robot, load_surface
+from rhex_flip.sim.closed_loop import run_flip
+from rhex_flip.sim.sim_params import load_sim_params
+
+R = load_robot()
+SP = load_sim_params()
+SEEDS = (1, 2, 3, 4, 5)
+TAIL_MARGIN = 15.0
+THRUST_PHASES = (4, 5, 10)
+
+
+@functools.lru_cache(maxsize=None)
+def trial(surface: str, seed: int, controller: str = "model_based"):
+    return run_flip(R, load_surface(surface), SP, controller=controller, seed=seed, t_max=5.0,
+                    tail_force_margin=TAIL_MARGIN)
+
+
+def tail_corner_height(log):
+    """Ground-truth tail corner height [m]; the sampled contact force chatters, the height does not."""
+    p, z = log.array("pitch"), log.array("z")
+    return z - R.d * np.sin(p) - R.h * np.cos(p)
+
+
+def per_trial_max(logs, values, mask):
+    """Max of values(log)[mask(log)] for each log."""
+    return [values(lg)[mask(lg)].max() for lg in logs]
+
+
+def in_thrust(lg):
+    return np.isin(lg.array("phase"), THRUST_PHASES)
+
+
+def in_attempt(lg):
+    return ~np.isin(lg.array("phase"), (0, 11, 12))
+
+
+def pitch_error(lg):
+    return np.abs(lg.array("pitch") - lg.array("est_pitch"))
+
+
+def summary(surface, controller="model_based"):
+    logs = [trial(surface, s, controller) for s in SEEDS]
+    return logs, [lg.success for lg in logs], [lg.thrusts for lg in logs], [lg.max_pitch for lg in logs]
+
+
+@pytest.mark.parametrize("surface", ["linoleum", "carpet", "asphalt", "packed_dirt"])
+def test_flips_in_one_thrust(surface):
+    """Paper Sec. V-D and Table IV: 100 % success in a single thrust."""
+    _, ok, n, maxp = summary(surface)
+    assert all(ok), f"{surface}: success {ok}, max pitch {np.round(maxp, 2)}"
+    assert n == [1] * len(SEEDS)
+
+
+@pytest.mark.xfail(strict=True, reason="measured: the tail corner rises 63-78 mm during the flipping thrust "
+                   "(the compliant legs' stored energy throws the body); with a margin that keeps it "
+                   "down (>= 30 N) the thrust reaches only ~0.65 rad / ~12 J of the 17 J barrier")
+def test_linoleum_tail_stays_down_during_thrust():
+    logs, ok, _, _ = summary("linoleum")
+    heights = per_trial_max(logs, tail_corner_height, in_thrust)
+    assert all(ok) and max(heights) < 0.005, f"max tail corner height {np.round(np.array(heights) * 1000)} mm"
+
+
+@pytest.mark.xfail(strict=True, reason="measured: energy pumping raises the apex only slightly "
+                   "(0.69 -> ~0.75 rad over 3-5 thrusts), no flip; renewed thrust adds ~3 J per bounce "
+                   "against ~6 J lost in each collision")
+def test_linoleum_scaled_flips_after_three_thrusts():
+    _, ok, n, maxp = summary("linoleum_scaled")
+    assert all(ok) and n == [3] * len(SEEDS), f"success {ok}, thrusts {n}, max pitch {np.round(maxp, 2)}"
+
+
+def test_linoleum_scaled_pumps_energy():
+    """What the pumping does reach: the first thrust fails and renewed thrusts follow it."""
+    _, _, n, maxp = summary("linoleum_scaled")
+    assert all(k >= 3 for k in n), f"thrusts {n}, max pitch {np.round(maxp, 2)}"
+
+
+def test_open_loop_never_flips_on_linoleum():
+    """Paper Sec. V-F: the first-generation controller never flips RHex 1.5 (max pitch ~0.75 rad)."""
+    _, ok, _, maxp = summary("linoleum", "open_loop")
+    assert not any(ok) and max(maxp) < 0.9, f"success {ok}, max pitch {np.round(maxp, 2)}"
+
+
+@pytest.mark.xfail(strict=True, reason="measured: no 3-thrust flip exists yet; through the scaled multi-"
+                   "thrust attempts the pitch error peaks at 0.040-0.055 rad (kinematic reset at impact "
+                   "with compressed front legs)")
+def test_estimator_pitch_error_through_three_thrust_flip():
+    logs, ok, n, _ = summary("linoleum_scaled")
+    errs = per_trial_max(logs, pitch_error, in_attempt)
+    assert all(ok) and n == [3] * len(SEEDS) and max(errs) < 0.05, f"errors {np.round(errs, 3)}"
+
+
+def test_estimator_pitch_error_single_thrust():
+    errs = per_trial_max(summary("linoleum")[0], pitch_error, in_attempt)
+    assert max(errs) < 0.05, f"errors {np.round(errs, 3)}"
+
+
+@pytest.mark.xfail(strict=True, reason="measured on linoleum: the detector switches 8-86 ms before the "
+                   "true rear-toe stick (front and middle truly off the ground); a higher threshold "
+                   "(30 rad/s^2) never switches and the flip fails")
+def test_stiction_switch_within_30ms_after_true_stick():
+    for lg in summary("linoleum")[0]:
+        t = lg.array("t")
+        first = in_thrust(lg) & (lg.array("thrusts") == 1)
+        pc, st = lg.array("pair_contact"), lg.array("pair_stuck")
+        true = first & st[:, 0] & ~pc[:, 1] & ~pc[:, 2]
+        est = first & lg.array("est_stuck")
+        assert true.any() and est.any()
+        dt = t[np.argmax(est)] - t[np.argmax(true)]
+        assert 0.0 <= dt <= 0.030, f"switch {dt * 1000:.0f} ms after the true stick"
