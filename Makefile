@@ -19,7 +19,7 @@ test: setup
 	@$(ENV) python -m pytest test $(PYTEST_ARGS)
 
 trial: setup
-	@$(ENV) python -m pytest test/test_node_process.py -q
+	@$(ENV) install/rhex_flip/lib/rhex_flip/flip_trial $(TRIAL_ARGS)
 
 bench: setup
 	@$(ENV) $(BENCH_CMD)
