@@ -17,14 +17,13 @@
       # model, 3 DOF + 12 leg DOF); 3d: a free root joint (6 DOF + 12).
       dimension: planar
       # --- Integration -----------------------------------------------------
-      # Physics step [s]. The stiffest fast mode is the toe contact: with
-      # MuJoCo's time-constant contacts the toe (m/3 = 27 g on the leg's
-      # radial slide) sees a contact spring m_toe / timeconst^2; timeconst
-      # 1 ms gives ~27 kN/m, 14x the 1900 N/m leg, so the leg's spring (not
-      # the contact) sets the impact. MuJoCo needs timeconst >= 2 timestep
-      # for a stable contact, hence 0.5 ms. The leg's toe mode
-      # (sqrt(k/m_toe) = 267 rad/s, omega*dt = 0.13) and its damper
-      # (m_toe/c = 1.8 ms, integrated implicitly) are well resolved.
+      # Physics step [s]. The fastest mode that matters is a toe (m/3 = 27 g)
+      # on its leg's radial spring and damper: sqrt(k/m_toe) = 267 rad/s, so
+      # omega*dt = 0.13 at 0.5 ms, and the damper (m_toe/c = 1.8 ms) is
+      # integrated implicitly. The contact itself must keep MuJoCo's
+      # timeconst >= 2 timestep; at 1 ms it is nearly rigid next to the leg
+      # (measured: 10 um of penetration under a 14 N toe load that compresses
+      # the leg 7.3 mm), so the leg spring, not the contact, sets an impact.
       timestep: 0.0005
       # Physics steps per step() call: 4 x 0.5 ms = 2 ms, the 500 Hz rate of
       # the paper's maximal-thrust controller; the sensors are sampled once
@@ -94,7 +93,13 @@
       # sqrt(pi^2 + ln^2 0.67) = 0.127. The damping coefficient follows in
       # rhex_flip.sim.physical.leg_damping from the effective mass of that
       # impact (~1.8 kg per leg, ~15 N s/m); it is a leg constant after that
-      # and the same on every leg and surface.
+      # and the same on every leg and surface. The full simulated collision
+      # (test/test_sim_impact.py: passive, hips held, tail free to slide)
+      # restitutes less than the ideal spring-mass, more so when slow: gravity
+      # preloads the legs through the ~0.1 s compliant contact and the tail
+      # slides 1-4 cm. Measured k_r: 0.46 at 3.3 rad/s, 0.53 at 4.2 rad/s,
+      # 0.59 at 5.1 rad/s impact pitch rate. (The paper's 0.67 also holds the
+      # middle legs' thrust during decompression.)
       leg_damping_ratio: 0.127
       # --- Motors and amplifier (Fig. 6, eq. 14/17) --------------------------
       # Battery EMF [V]: the paper's own simulation fixes v_s at 23.5 V,
@@ -135,7 +140,8 @@
       accel_noise_density: 2.0e-3     # [m/s^2/sqrt(Hz)] ~200 ug/sqrt(Hz)
       accel_bias_sigma: 0.05          # [m/s^2] ~5 mg
       accel_bias_walk: 5.0e-4         # [m/s^2/sqrt(s)]
-      # Hip encoders: Maxon's HEDS-5540 for the RE25, 500 lines, read in x4
+      # Hip encoders: a 500-line encoder on the motor (Maxon's HEDS-5540 class
+      # for the RE25), read in x4
       # quadrature = 2000 counts per motor revolution, i.e. 2000 / m_g
       # (~66 700) counts per hip revolution, 9.4e-5 rad. Hip velocity is the
       # count difference over the sample period (a 0.047 rad/s step at 500 Hz).
