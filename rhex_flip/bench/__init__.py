@@ -1,0 +1,1 @@
+"""Benchmarks and scenario generators of the pure core (commands, not tests)."""

@@ -1,0 +1,80 @@
+"""Per-call cost of the controller's core: full cycle, and the LP by each of the three solvers.
+
+Run: ``python -m rhex_flip.bench.model_bench [--problems N] [--repeat K] [--seed S]``.
+On one set of random operating-region states (rhex_flip.bench.operating_region,
+half with sliding toes, half with the rear toe stuck; some have no allowed
+torque) it prints median and p99 microseconds per call of
+maximal_thrust (model assembly + LP), and of solve() by "geometric", "osqp"
+and "highs" on the same LPs, and the OSQP/geometric speed ratio. Targets:
+geometric median <= 30 us and >= 20x faster than OSQP; full cycle median
+<= 150 us, p99 <= 400 us.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from rhex_flip.model.cycle import maximal_thrust
+from rhex_flip.model.dynamics import Contact
+from rhex_flip.model.params import load_robot, load_surface
+from rhex_flip.model.thrust_lp import METHODS, solve
+
+from .operating_region import random_state
+
+
+def _times(fn, args_list, repeat: int) -> np.ndarray:
+    """Seconds per call, one entry per call (each argument set called ``repeat`` times)."""
+    out = []
+    clock = time.perf_counter
+    for args in args_list:
+        for _ in range(repeat):
+            t0 = clock()
+            fn(*args)
+            out.append(clock() - t0)
+    return np.array(out)
+
+
+def run(problems: int = 1000, repeat: int = 5, seed: int = 0, surface: str = "linoleum") -> dict:
+    """Benchmark figures: {name: (median_us, p99_us)} plus 'osqp/geometric'."""
+    robot, surf = load_robot(), load_surface(surface)
+    rng = np.random.default_rng(seed)
+    cases = []
+    for i in range(problems):
+        contact = Contact.SLIDING if i % 2 == 0 else Contact.STUCK_REAR
+        cases.append((robot, surf, random_state(robot, rng, contact), contact))
+    cycles = [maximal_thrust(*c) for c in cases]
+    lps = [(c.problem,) for c in cycles if c.problem is not None]
+    for args in cases[:50]:  # warm caches and lazy imports before timing
+        maximal_thrust(*args)
+    figures = {"full cycle": _times(maximal_thrust, cases, repeat)}
+    for method in METHODS:
+        solve(lps[0][0], method)
+        figures[f"LP {method}"] = _times(lambda pr, m=method: solve(pr, m), lps, repeat if method == "geometric" else 1)
+    stats = {k: (float(np.median(t)) * 1e6, float(np.percentile(t, 99)) * 1e6) for k, t in figures.items()}
+    stats["osqp/geometric"] = stats["LP osqp"][0] / stats["LP geometric"][0]
+    stats["n"] = (len(cases), len(lps), sum(c.ok for c in cycles))
+    return stats
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--problems", type=int, default=1000)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--surface", default="linoleum")
+    a = ap.parse_args(argv)
+    stats = run(a.problems, a.repeat, a.seed, a.surface)
+    n_states, n_lps, n_ok = stats.pop("n")
+    ratio = stats.pop("osqp/geometric")
+    print(f"{n_states} operating-region states, {n_lps} LPs ({n_ok} with an allowed torque)")
+    print(f"{'':18s} {'median us':>10s} {'p99 us':>10s}")
+    for name, (med, p99) in stats.items():
+        print(f"{name:18s} {med:10.1f} {p99:10.1f}")
+    print(f"OSQP / geometric median ratio: {ratio:.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

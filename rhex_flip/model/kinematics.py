@@ -1,0 +1,145 @@
+"""Planar kinematics of the flipping model (paper Sec. III-B, Fig. 3).
+
+Body points, toe angles, which legs reach the ground (eqs. 1-2), toe
+velocities for checking assumed sliding directions, and the pitch implied by
+a leg angle when the tail corner and that toe both touch the ground (the
+estimator's orientation reset after a collision).
+
+Conventions (docs/CONVENTIONS.md): plane (y, z) = world (x, z); alpha
+nose-up positive; body point (along, across) sits at
+COM + along * (cos a, sin a) + across * (-sin a, cos a); hips at (d_i, 0),
+tail corner at (-d, -h), nose corner at (+d, -h) (the ground-facing face);
+toe = hip + l (cos gamma, -sin gamma); gamma = 3 pi/2 - alpha - phi.
+Leg arrays are ordered rear, middle, front.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .params import RobotParams
+from .validate import ModelInputError, scalar, vector
+
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap(angle):
+    """Angle(s) wrapped to (-pi, pi]."""
+    return math.pi - np.mod(math.pi - np.asarray(angle, dtype=float), _TWO_PI)
+
+
+def toe_angles(alpha: float, phi) -> np.ndarray:
+    """Toe angles gamma_i = 3 pi/2 - alpha - phi_i, wrapped to (-pi, pi] (toe below hip: 0 < gamma < pi)."""
+    return wrap(1.5 * math.pi - alpha - np.asarray(phi, dtype=float))
+
+
+def hip_angles(alpha: float, gamma) -> np.ndarray:
+    """Inverse of toe_angles: JointState hip angles phi_i in (-pi, pi]."""
+    return wrap(1.5 * math.pi - alpha - np.asarray(gamma, dtype=float))
+
+
+def body_point(p: RobotParams, alpha: float, y_b: float, z_b: float, along: float, across: float) -> np.ndarray:
+    """World (y, z) of the body point at (along, across) in body coordinates."""
+    c, s = math.cos(alpha), math.sin(alpha)
+    return np.array([y_b + along * c - across * s, z_b + along * s + across * c])
+
+
+def tail_corner(p: RobotParams, alpha: float, y_b: float, z_b: float) -> np.ndarray:
+    """The tail contact corner (-d, -h): the point that stays on the ground in eqs. (7-11)."""
+    return body_point(p, alpha, y_b, z_b, -p.d, -p.h)
+
+
+def nose_corner(p: RobotParams, alpha: float, y_b: float, z_b: float) -> np.ndarray:
+    """The nose corner (+d, -h) of the ground-facing face (lowest point for alpha < 0)."""
+    return body_point(p, alpha, y_b, z_b, p.d, -p.h)
+
+
+def com_from_tail(p: RobotParams, alpha: float) -> tuple[float, float]:
+    """(e_y, e_z): COM minus tail corner; e_z is z_b with the tail on the ground."""
+    c, s = math.cos(alpha), math.sin(alpha)
+    return p.d * c - p.h * s, p.d * s + p.h * c
+
+
+def hip_positions(p: RobotParams, alpha: float, y_b: float, z_b: float) -> np.ndarray:
+    """Hips on the midline at d_i: array (3, 2) of world (y, z)."""
+    offs = np.asarray(p.leg_offsets)
+    return np.column_stack((y_b + offs * math.cos(alpha), z_b + offs * math.sin(alpha)))
+
+
+def toe_positions(p: RobotParams, alpha: float, y_b: float, z_b: float, gamma) -> np.ndarray:
+    """Toes at hip + l (cos gamma_i, -sin gamma_i): array (3, 2)."""
+    g = vector("gamma", gamma)
+    return hip_positions(p, alpha, y_b, z_b) + p.l * np.column_stack((np.cos(g), -np.sin(g)))
+
+
+def body_clearance(p: RobotParams, alpha: float, z_b: float) -> float:
+    """Height of the lowest body corner, z_b - d|sin a| - h|cos a|; eq. (1) asks > 0 (0: touching)."""
+    return z_b - p.d * abs(math.sin(alpha)) - p.h * abs(math.cos(alpha))
+
+
+def legs_reach(p: RobotParams, alpha: float, z_b: float) -> np.ndarray:
+    """Eq. (2): leg i can reach the ground when its hip is at most l above it (and not below it)."""
+    hip_z = z_b + np.asarray(p.leg_offsets) * math.sin(alpha)
+    return (hip_z >= 0.0) & (hip_z <= p.l)
+
+
+def toe_heights(p: RobotParams, alpha: float, z_b: float, gamma) -> np.ndarray:
+    """Toe heights above the ground for toe angles gamma (negative: a rigid leg would penetrate)."""
+    g = vector("gamma", gamma)
+    return z_b + np.asarray(p.leg_offsets) * math.sin(alpha) - p.l * np.sin(g)
+
+
+def legs_in_contact(p: RobotParams, alpha: float, z_b: float, gamma, tol: float = 0.005) -> np.ndarray:
+    """Legs whose hip can reach the ground (eq. 2) and whose rigid toe is within tol [m] of it.
+
+    tol absorbs the legs' radial compliance and encoder noise: a loaded
+    compliant leg reads as a rigid toe slightly below the ground.
+    """
+    return legs_reach(p, alpha, z_b) & (toe_heights(p, alpha, z_b, gamma) <= tol)
+
+
+def _hip_from_tail(p: RobotParams, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hips minus tail corner: (r_y, r_z), each (3,)."""
+    c, s = math.cos(alpha), math.sin(alpha)
+    along = p.d + np.asarray(p.leg_offsets)
+    return along * c - p.h * s, along * s + p.h * c
+
+
+def toe_velocities(p: RobotParams, alpha: float, alpha_dot: float, gamma, gamma_dot, y_t_dot: float) -> np.ndarray:
+    """Horizontal toe velocities y_i_dot given the tail corner's horizontal velocity y_t_dot."""
+    g, gd = vector("gamma", gamma), vector("gamma_dot", gamma_dot)
+    _, r_z = _hip_from_tail(p, alpha)
+    return y_t_dot - alpha_dot * r_z - p.l * np.sin(g) * gd
+
+
+def tail_velocity_stuck_rear(p: RobotParams, alpha: float, alpha_dot: float, gamma, gamma_dot) -> float:
+    """Tail corner velocity y_t_dot for which the rear toe is at rest (eq. 9-11 configuration)."""
+    return -float(toe_velocities(p, alpha, alpha_dot, gamma, gamma_dot, 0.0)[0])
+
+
+def pitch_from_leg(p: RobotParams, leg: int, phi: float) -> float | None:
+    """Pitch alpha at which the tail corner and toe ``leg`` both touch the ground, given its hip angle phi.
+
+    With the tail corner on the ground the hip is at height
+    (d + d_i) sin a + h cos a, and the toe is on the ground when that equals
+    l sin(gamma) = -l cos(a + phi). Hence
+    tan a = -(h + l cos phi) / (d + d_i - l sin phi), solved in closed form.
+    Returns None when no solution puts the tail corner lowest (0 <= a <= pi/2,
+    eq. 1) with the toe below its hip.
+    """
+    if leg not in (0, 1, 2):
+        raise ModelInputError(f"input 'leg' = {leg!r} must be 0 (rear), 1 (middle) or 2 (front)")
+    phi = scalar("phi", phi)
+    a_coef = p.d + p.leg_offsets[leg] - p.l * math.sin(phi)
+    b_coef = p.h + p.l * math.cos(phi)
+    if abs(a_coef) + abs(b_coef) < 1e-12:
+        return None  # every pitch satisfies the toe equation: the pitch is not observable
+    alpha = math.atan2(-b_coef, a_coef) % math.pi  # the other root, alpha + pi, is never in range
+    if not 0.0 <= alpha <= 0.5 * math.pi:
+        return None
+    gamma = float(toe_angles(alpha, phi))
+    if not 0.0 < gamma < math.pi:
+        return None
+    return alpha
+
