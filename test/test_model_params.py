@@ -74,6 +74,13 @@ def test_leg_offsets_must_be_three_ordered_values_within_the_body():
             RobotParams.from_dict(v)
 
 
+def test_motors_per_pair_must_be_an_integer():
+    v = _robot_values()
+    v["motors_per_pair"] = 1.5
+    with pytest.raises(ParameterError, match="motors_per_pair.*integer"):
+        RobotParams.from_dict(v)
+
+
 def test_torque_scale_must_be_three_values_in_0_1():
     for bad in ([1.0, 1.0], [0.0, 1.0, 1.0], [1.0, 1.5, 1.0]):
         v = _surface_values()

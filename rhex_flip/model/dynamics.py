@@ -263,9 +263,11 @@ def stuck_rear_toe(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot,
     rear leg is a link of length l from the fixed toe to hip 1, so with
     r = hip 1 - tail corner, hip_z_dd = r_y alpha_dd - r_z alpha_dot^2 and
     cos g_1 hip_y_dd = sin g_1 hip_z_dd + |hip_dot|^2 / l; then
-    y_b_dd = hip_y_dd + d_1 (sin a alpha_dd + cos a alpha_dot^2). The y balance
-    of (11) is multiplied by cos g_1 so that A stays finite as the rear leg
-    nears vertical (where the tail can no longer slide and the chain locks):
+    y_b_dd = hip_y_dd + d_1 (sin a alpha_dd + cos a alpha_dot^2), with
+    |hip_dot| = alpha_dot r_y / cos g_1 from the rigid chain (c = alpha, so
+    b depends on alpha_dot alone). The y balance of (11) is multiplied by
+    cos g_1 so that A stays finite as the rear leg nears vertical (where the
+    tail can no longer slide and the chain locks):
         cos g_1 (F_y1 + mu_bar_2 F_2 + mu_bar_3 F_3 + mu_bar_b F_zc - m y_b_dd) = 0
         sum F_i + F_zc - m z_b_dd = m g
         sum d_i cos a F_i - sum_{i>=2} d_i mu_bar_i sin a F_i - d_1 sin a F_y1

@@ -138,6 +138,8 @@ class RobotParams:
         out = {}
         for name, (lo, hi, lo_open, hi_open) in _ROBOT_RANGES.items():
             out[name] = _check(f"robot.{name}", values[name], lo, hi, lo_open=lo_open, hi_open=hi_open)
+        if out["motors_per_pair"] != int(out["motors_per_pair"]):
+            raise ParameterError(f"parameter 'robot.motors_per_pair' = {values['motors_per_pair']!r} must be an integer")
         out["motors_per_pair"] = int(out["motors_per_pair"])
         offs = _triple("robot.leg_offsets", values["leg_offsets"], -out["d"], out["d"])
         if not offs[0] < offs[1] < offs[2]:

@@ -99,10 +99,9 @@ def thrust_problem(model: FlipModel, lo, hi) -> ThrustProblem:
         rows.append(v.names.index("F_zc"))
         names.append("F_zc>=0")
     fixed = ~np.asarray(model.in_contact, dtype=bool)
-    ia = v.names.index("alpha_dd")
+    c0, c = v.row("alpha_dd")
     lo, hi = np.where(fixed, 0.0, lo), np.where(fixed, 0.0, hi)
-    return ThrustProblem(float(v.offset[ia]), v.gain[ia].copy(), v.gain[rows], v.offset[rows], lo, hi, tuple(names),
-                         fixed, v)
+    return ThrustProblem(c0, c.copy(), v.gain[rows], v.offset[rows], lo, hi, tuple(names), fixed, v)
 
 
 # ---------------------------------------------------------------- geometric
