@@ -161,3 +161,24 @@ def test_bad_method_problem_and_box_raise():
         lp.thrust_problem(model, [0, 0, 0], [1, 1])
     with pytest.raises(ModelInputError, match="v_s"):
         lp.torque_box(ROBOT, LINO, np.zeros(3), 0.0)
+
+
+def test_general_planes_agree_with_highs_and_osqp():
+    """Up to four dense constraint planes (every candidate kind, incl. three-plane vertices)."""
+    rng = np.random.default_rng(17)
+    failed = 0
+    for _ in range(1500):
+        m = int(rng.integers(1, 5))
+        pr = _problem(rng.normal(size=3), rng.normal(size=(m, 3)), 2.0 * rng.normal(size=m),
+                      -rng.uniform(0.5, 3.0, 3), rng.uniform(0.5, 3.0, 3))
+        geo, osqp, highs = (lp.solve(pr, method) for method in ("geometric", "osqp", "highs"))
+        assert geo.status is highs.status
+        if geo.ok:
+            assert geo.tau == pytest.approx(highs.tau, abs=1e-7) and geo.alpha_dd == pytest.approx(highs.alpha_dd)
+        if osqp.status is LPStatus.FAILED:   # ADMM can stall on an LP; it must say so, not answer wrongly
+            failed += 1
+            continue
+        assert osqp.status is geo.status
+        if geo.ok:
+            assert osqp.tau == pytest.approx(geo.tau, abs=1e-6)
+    assert failed <= 5

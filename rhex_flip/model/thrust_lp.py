@@ -10,7 +10,8 @@ With v(tau) affine (eq. 13) the problem is a 3-variable LP
 behind ``solve``: "geometric", the paper's exact method (every vertex of the
 torque box cut by the constraint planes is a candidate: box corners, box
 edges x a plane, box faces x two planes, three planes; the best feasible one
-is the optimum), "osqp" (via qpsolvers, the LP as a QP with P = 0) and
+is the optimum), "osqp" (via qpsolvers, the LP as a QP with P = 0; eps_abs = eps_rel = 1e-10,
+polishing on) and
 "highs" (highspy). Ties: when alpha_dd does not depend on a free torque the
 optimum is not unique; all three then take, torque by torque, the value
 closest to 0 over the optimal set (least effort), and report DEGENERATE when
@@ -220,20 +221,26 @@ def _geometric(c, G, g0, lo, hi):
 
 
 # ---------------------------------------------------------------- OSQP, HiGHS
+# OSQP's adaptive step size occasionally stalls on an LP (P = 0); retry with fixed steps before giving up.
+_OSQP_LADDER = ({}, {"adaptive_rho": False, "rho": 1.0}, {"adaptive_rho": False, "rho": 0.1},
+                {"sigma": 1e-3, "alpha": 1.0})
+
+
 def _osqp(c, G, g0, lo, hi):
     import qpsolvers
     import scipy.sparse as sp
     problem = qpsolvers.Problem(sp.csc_matrix((3, 3)), -c, -G if len(g0) else None, g0 if len(g0) else None,
                                 lb=lo, ub=hi)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sol = qpsolvers.solve_problem(problem, solver="osqp", eps_abs=1e-10, eps_rel=1e-10, eps_prim_inf=1e-9,
-                                      eps_dual_inf=1e-9, polishing=True, max_iter=200000, verbose=False)
-    status = str(sol.extras["info"].status).lower()
-    if sol.found:
-        return "optimal", np.minimum(np.maximum(sol.x, lo), hi)
-    if "primal infeasible" in status:
-        return "infeasible", None
+    for settings in _OSQP_LADDER:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sol = qpsolvers.solve_problem(problem, solver="osqp", eps_abs=1e-10, eps_rel=1e-10, eps_prim_inf=1e-9,
+                                          eps_dual_inf=1e-9, polishing=True, max_iter=20000, verbose=False,
+                                          **settings)
+        if sol.found:
+            return "optimal", np.minimum(np.maximum(sol.x, lo), hi)
+        if "primal infeasible" in str(sol.extras["info"].status).lower():
+            return "infeasible", None
     return "failed", None
 
 
