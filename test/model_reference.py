@@ -12,7 +12,8 @@
    Coulomb sliding friction mu_bar F_n applied as external forces and the
    normal forces found as the fixed point F = T(F) by Newton steps). With
    the rear toe stuck the rear leg is the root of the tree (a hinge at its
-   fixed toe), so its stiction is an exact joint reaction.
+   fixed toe), so its stiction is an exact joint reaction. Results at two
+   contact impedances are extrapolated to rigid contacts (zero_softness).
 """
 from __future__ import annotations
 
@@ -117,11 +118,11 @@ def contact_velocity(robot, q, qd, legs, key):
 
 
 # ------------------------------------------------------------------ MuJoCo
-_SOLIMP = "0.9999 0.9999 0.001 0.5 2"   # the stiffest impedance MuJoCo allows
+IMPEDANCES = (0.9999, 0.9998)   # MuJoCo's stiffest contact impedance d, and a softer one to extrapolate from
 _OPTION = ('<option timestep="1e-4" gravity="0 0 -9.81" cone="elliptic" tolerance="1e-15" '
            'iterations="1000" ls_tolerance="1e-12"/>')
 _FLOOR = '<geom name="floor" type="plane" size="10 10 0.1" contype="0" conaffinity="0"/>'
-RHO = 1e-5        # contact sphere radius [m]
+RHO = 1e-7        # contact sphere radius [m]: its offset of the contact point is an error of order RHO / 0.1 m
 SINK = 1e-9       # initial penetration [m] so that every contact is active (no stiffness acts on it)
 LEG_MASS = 1e-6   # [kg] "massless" legs
 
@@ -130,8 +131,8 @@ def _f(x):
     return repr(float(x))
 
 
-def _pair(name):
-    return f'<pair geom1="floor" geom2="{name}" condim="1" solref="-1e-12 -1" solimp="{_SOLIMP}"/>'
+def _pair(name, d):
+    return f'<pair geom1="floor" geom2="{name}" condim="1" solref="-1e-12 -1" solimp="{d!r} {d!r} 0.001 0.5 2"/>'
 
 
 def _link(pos_x):
@@ -152,24 +153,26 @@ def _robot_body(robot, origin, legs):
     return xml
 
 
-def mujoco_sliding(robot, legs):
+def mujoco_sliding(robot, legs, impedance):
     """Free planar body (x, z, pitch about -y), legs ``legs`` as children; qpos = (y, z, alpha, psi_i)."""
     xml = (f'<mujoco>{_OPTION}<worldbody>{_FLOOR}<body name="body">'
            '<joint type="slide" axis="1 0 0"/><joint type="slide" axis="0 0 1"/>'
            '<joint type="hinge" axis="0 -1 0"/>' + _robot_body(robot, 0.0, legs) + '</body></worldbody>'
-           f'<contact>{_pair("tail")}{"".join(_pair(f"toe{i}") for i in legs)}</contact></mujoco>')
+           f'<contact>{_pair("tail", impedance)}{"".join(_pair(f"toe{i}", impedance) for i in legs)}</contact>'
+           '</mujoco>')
     m = mujoco.MjModel.from_xml_string(xml)
     return m, mujoco.MjData(m)
 
 
-def mujoco_stuck_rear(robot, legs, toe_y, toe_z):
+def mujoco_stuck_rear(robot, legs, toe_y, toe_z, impedance):
     """Rear leg rooted at its fixed toe: qpos = (beta = leg angle toe->hip, alpha - beta, psi_i of other legs)."""
     others = [i for i in legs if i != 0]
     xml = (f'<mujoco>{_OPTION}<worldbody>{_FLOOR}<body name="rear" pos="{_f(toe_y)} 0 {_f(toe_z)}">'
            f'<joint type="hinge" axis="0 -1 0"/>{_link(robot.l / 2)}'
            f'<body name="body" pos="{_f(robot.l)} 0 0"><joint type="hinge" axis="0 -1 0"/>'
            + _robot_body(robot, robot.leg_offsets[0], others) + '</body></body></worldbody>'
-           f'<contact>{_pair("tail")}{"".join(_pair(f"toe{i}") for i in others)}</contact></mujoco>')
+           f'<contact>{_pair("tail", impedance)}{"".join(_pair(f"toe{i}", impedance) for i in others)}</contact>'
+           '</mujoco>')
     m = mujoco.MjModel.from_xml_string(xml)
     return m, mujoco.MjData(m)
 
@@ -211,6 +214,16 @@ def mujoco_forward(m, d, mu_bar: dict, guess: dict):
         x = x + np.linalg.solve(np.eye(len(names)) - J, t0 - x)
     residual = float(np.abs(_normal_map(m, d, mu_bar, names, x) - x).max())
     return dict(zip(names, x)), residual
+
+
+def zero_softness(values_by_impedance):
+    """Extrapolate results linearly in MuJoCo's regularisation eps = (1 - d)/d to eps = 0 (rigid contacts).
+
+    Soft constraints scale each force by ~1/(1 + eps); the first-order term cancels, leaving O(eps^2).
+    """
+    (d1, f1), (d2, f2) = values_by_impedance.items()
+    e1, e2 = (1 - d1) / d1, (1 - d2) / d2
+    return (e2 * np.asarray(f1) - e1 * np.asarray(f2)) / (e2 - e1)
 
 
 def rear_toe_reaction(m, d):

@@ -2,12 +2,15 @@
 
 Tolerances: against the independent KKT formulation (test/model_reference.py)
 the model must agree to 1e-9 relative (both are exact linear algebra; the
-observed error is ~1e-14). Against MuJoCo to 2e-3 relative: MuJoCo's contacts
-are soft even at its stiffest impedance d = 0.9999, which regularises each
-constraint force by R = (1 - d)/d * A, a ~1e-4 relative force error that the
-coupled contacts amplify (observed <= 5e-4). MuJoCo drops the J_dot q_dot term
-of its constraints, so the MuJoCo states are at rest (q_dot = 0, sliding
-directions imposed); velocity terms are covered by the KKT check.
+observed error is ~4e-14). Against MuJoCo to 2e-5 of the largest compared
+value: MuJoCo's contacts are soft even at its stiffest impedance d = 0.9999,
+which regularises each constraint force by R = (1 - d)/d * A (a ~1.5e-3
+error here), so each case runs at d = 0.9999 and 0.9998 and is extrapolated
+linearly in (1 - d)/d to rigid contacts, leaving O(((1 - d)/d)^2) and the
+1e-7 m contact spheres' offset (observed <= 3e-6). MuJoCo drops the
+J_dot q_dot term of its constraints, so the MuJoCo states are at rest
+(q_dot = 0, sliding directions imposed); velocity terms are covered by the
+KKT check.
 """
 import math
 
@@ -24,6 +27,7 @@ from rhex_flip.model.validate import ModelInputError
 ROBOT = load_robot()
 LINO = load_surface("linoleum")
 ALL = np.array([True, True, True])
+MUJOCO_TOL = 2e-5
 
 
 def _surface(mu_t, mu_b):
@@ -137,6 +141,34 @@ def _mujoco_case(rng, stuck):
     return None
 
 
+def _mujoco_values(stuck, case, impedance):
+    """MuJoCo's values of what the model predicts (list of (mujoco, model) pairs) at one impedance."""
+    alpha, ez, gamma, legs, model, tau, v = case
+    mu_bar = {"tail": -LINO.mu_b}
+    mu_bar.update({f"toe{i}": -LINO.mu_t * dy.OPERATING_REGION.toes[i] for i in legs if not (stuck and i == 0)})
+    guess = {"tail": v[4], **{f"toe{i}": v[i] for i in legs}}
+    lift = ref.RHO - ref.SINK
+    if stuck:
+        toe = kin.toe_positions(ROBOT, alpha, 0.0, ez, gamma)[0]
+        m, d = ref.mujoco_stuck_rear(ROBOT, legs, toe[0], lift, impedance)
+        beta = math.pi - gamma[0]
+        d.qpos[:] = [beta, alpha - beta] + [-gamma[i] - alpha for i in legs if i]
+        d.qfrc_applied[:] = [0.0, -tau[0]] + [tau[i] for i in legs if i]   # the body gets -tau_1 at hip 1
+        normal, residual = ref.mujoco_forward(m, d, mu_bar, guess)
+        f_y1, f_1 = ref.rear_toe_reaction(m, d)
+        pairs = [(f_1, v[0]), (f_y1, v[5]), (d.qacc[0] + d.qacc[1], v[3])]
+    else:
+        m, d = ref.mujoco_sliding(ROBOT, legs, impedance)
+        d.qpos[:] = [0.0, ez + lift, alpha] + [-gamma[i] - alpha for i in legs]
+        d.qfrc_applied[:] = [0.0, 0.0, 0.0] + [tau[i] for i in legs]
+        normal, residual = ref.mujoco_forward(m, d, mu_bar, guess)
+        acc = model.body_acc(tau)
+        pairs = [(normal[f"toe{i}"], v[i]) for i in legs] + [(d.qacc[0], acc[0]), (d.qacc[1], acc[1]),
+                                                            (d.qacc[2], v[3])]
+    assert residual < 1e-8
+    return pairs + [(normal["tail"], v[4])]
+
+
 @pytest.mark.parametrize("stuck", [False, True], ids=["sliding_toes", "stuck_rear_toe"])
 def test_tail_configurations_match_mujoco(stuck):
     rng = np.random.default_rng(7 + stuck)
@@ -145,33 +177,10 @@ def test_tail_configurations_match_mujoco(stuck):
         case = _mujoco_case(rng, stuck)
         if case is None:
             continue
-        alpha, ez, gamma, legs, model, tau, v = case
-        mu_bar = {"tail": -LINO.mu_b}
-        mu_bar.update({f"toe{i}": -LINO.mu_t * dy.OPERATING_REGION.toes[i] for i in legs if not (stuck and i == 0)})
-        guess = {"tail": v[4], **{f"toe{i}": v[i] for i in legs}}
-        lift = ref.RHO - ref.SINK
-        if stuck:
-            toe = kin.toe_positions(ROBOT, alpha, 0.0, ez, gamma)[0]
-            m, d = ref.mujoco_stuck_rear(ROBOT, legs, toe[0], lift)
-            beta = math.pi - gamma[0]
-            d.qpos[:] = [beta, alpha - beta] + [-gamma[i] - alpha for i in legs if i]
-            d.qfrc_applied[:] = [0.0, -tau[0]] + [tau[i] for i in legs if i]   # the body gets -tau_1 at hip 1
-            normal, residual = ref.mujoco_forward(m, d, mu_bar, guess)
-            alpha_dd = d.qacc[0] + d.qacc[1]
-            f_y1, f_1 = ref.rear_toe_reaction(m, d)
-            pairs = [(f_1, v[0]), (f_y1, v[5])]
-        else:
-            m, d = ref.mujoco_sliding(ROBOT, legs)
-            d.qpos[:] = [0.0, ez + lift, alpha] + [-gamma[i] - alpha for i in legs]
-            d.qfrc_applied[:] = [0.0, 0.0, 0.0] + [tau[i] for i in legs]
-            normal, residual = ref.mujoco_forward(m, d, mu_bar, guess)
-            alpha_dd = d.qacc[2]
-            acc = model.body_acc(tau)
-            pairs = [(normal[f"toe{i}"], v[i]) for i in legs] + [(d.qacc[0], acc[0]), (d.qacc[1], acc[1])]
-        assert residual < 1e-8
-        pairs += [(alpha_dd, v[3]), (normal["tail"], v[4])]
-        for got, want in pairs:
-            assert abs(got - want) <= 2e-3 * (1.0 + abs(want)), (stuck, legs, alpha, got, want)
+        runs = {d: _mujoco_values(stuck, case, d) for d in ref.IMPEDANCES}
+        want = np.array([w for _, w in runs[ref.IMPEDANCES[0]]])
+        got = ref.zero_softness({d: [g for g, _ in pairs] for d, pairs in runs.items()})
+        assert np.abs(got - want).max() <= MUJOCO_TOL * (1.0 + np.abs(want)).max(), (stuck, case[:4], got, want)
         done += 1
 
 

@@ -24,7 +24,8 @@ def scalar(name: str, value, lo: float = -math.inf, hi: float = math.inf) -> flo
     except (TypeError, ValueError):
         raise ModelInputError(f"input '{name}' = {value!r} is not a number") from None
     if not (lo <= v <= hi):  # also false for NaN
-        raise ModelInputError(f"input '{name}' = {value!r} is outside the allowed range [{lo}, {hi}]")
+        why = "is NaN" if v != v else f"is outside the allowed range [{lo}, {hi}]"
+        raise ModelInputError(f"input '{name}' = {value!r} {why}")
     return v
 
 
