@@ -112,6 +112,7 @@ class FlipConfig:
     reach_torque: float = 3.0        # [N m] per motor, on decompression: middle and rear legs not yet on
     #   the ground are swung toes-down (negative tau; the reaction on the body is nose-up) to meet it.
     flip_margin: float = 0.05        # [rad] past the tail-corner tip-over pitch -> FLIPPED
+    stand_phi: float = 0.0           # [rad] hip angle of the landing/standing pose after the flip
     rest_rate: float = 0.05          # [rad/s] |pitch rate| below this counts as at rest
     min_apex_gain: float = 0.005     # [rad] an apex no higher than the last one + this ends the attempt
     abort_pitch: float = -0.35       # [rad] nose-down beyond this aborts
@@ -207,7 +208,10 @@ class FlipMachine:
     def _on_idle(self, m):
         return np.zeros(6), None
 
-    _on_flipped = _on_idle
+    def _on_flipped(self, m):
+        # Over the tail corner, the robot falls onto its other face: legs to the
+        # standing pose (straight down from the belly, now facing the ground) to land on.
+        return self._pd(m, np.full(6, self.cfg.stand_phi)), None
 
     def _on_aborted(self, m):
         # Safe pose: hold the legs where they are, gently (no thrust).

@@ -21,6 +21,13 @@ from rhex_flip.model.validate import ModelInputError
 
 from .flip_machine import Measurement, Phase, ThrustCommand
 
+# [N] F_zc >= this instead of >= 0: measured on the MuJoCo RHex, a binding F_zc = 0
+# lets the compliant legs' stored energy lift the tail and flips fail on 2 of 5
+# seeds; 15 N (18 % of the weight) flips 5 of 5 on linoleum, carpet, asphalt and
+# packed dirt; >= 30 N keeps the tail down but no thrust then reaches the 17 J
+# barrier (test/test_flip_outcomes.py documents the measured gap).
+DEFAULT_TAIL_FORCE_MARGIN = 15.0
+
 # HipTorque.MODEL_* and ACTIVE_* values (rhex_flip_msgs/msg/HipTorque.msg).
 MODEL_CODE = {dyn.Contact.FREE: 1, dyn.Contact.SLIDING: 2, dyn.Contact.STUCK_REAR: 3}
 ACTIVE_BIT = {"tau_1>=min": 1, "tau_2>=min": 2, "tau_3>=min": 4, "tau_1<=max": 8, "tau_2<=max": 16,
@@ -31,7 +38,7 @@ class MaxThrust:
     """ThrustPolicy: tau* = argmax alpha_dd over T(q), by lp.solve(method)."""
 
     def __init__(self, robot: RobotParams, surface: SurfaceParams, method: str = "geometric",
-                 tail_force_margin: float = 0.0):
+                 tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN):
         if method not in lp.METHODS:
             raise ValueError(f"LP method {method!r} must be one of {', '.join(lp.METHODS)}")
         self.robot, self.surface, self.method = robot, surface, method

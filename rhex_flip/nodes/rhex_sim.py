@@ -23,6 +23,7 @@ from rhex_flip.model.params import ParameterError, config_dir, read_ros_paramete
 from rhex_flip.nodes.base import Diagnostics, StartupError, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.sim import physical
+from rhex_flip.sim.closed_loop import body_energy
 from rhex_flip.sim.duty_latch import DutyLatch
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
@@ -81,6 +82,7 @@ class RhexSimNode(Node):
             raise StartupError(str(exc)) from None
         self._args = (robot, sim_params, surface)
         self.period = sim_params.control_period
+        self.z_rest = float(self.sim.sample().truth.position[2])
         self.latch = DutyLatch(timeout, delay_steps=1 if self.mode == "lockstep" else 0)
         self.diag = Diagnostics(self, "simulated hardware")
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -203,7 +205,7 @@ class RhexSimNode(Node):
         msg = BodyState(pitch=float(g.alpha), pitch_rate=float(g.alpha_dot),
                         tail_normal_force=float(g.tail_normal_force), tail_contact=bool(g.tail_normal_force > 0.0),
                         toe_contact=[bool(v) for v in g.pair_contact], toe_stuck=[bool(v) for v in g.pair_stuck],
-                        energy=float(getattr(g, "energy", 0.0)))
+                        energy=body_energy(self.sim.plant_robot, g, self.z_rest))
         msg.header.stamp, msg.header.frame_id = stamp, self.frame
         msg.position.x, msg.position.y, msg.position.z = (float(v) for v in g.position)
         msg.velocity.x, msg.velocity.y, msg.velocity.z = (float(v) for v in g.velocity)
@@ -225,6 +227,7 @@ class RhexSimNode(Node):
             res.success, res.message = False, str(exc)
             return res
         self.latch.clear()
+        self.z_rest = float(self.sim.sample().truth.position[2])
         # Stamps stay monotonic across resets: sim time restarts at 0 after this offset.
         self._t0_ns = (self.get_clock().now().nanoseconds if self.mode == "realtime"
                        else self._last_stamp_ns + int(round(self.period * 1e9)))

@@ -18,7 +18,7 @@ from sensor_msgs.msg import BatteryState, JointState
 
 from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
-from rhex_flip.control.max_thrust import MaxThrust
+from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
 from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, StartupError, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
@@ -55,6 +55,14 @@ class ThrustOptimizerNode(Node):
             impact_clearance=declare(self, "impact_clearance", d.impact_clearance,
                                      "[m] middle and rear toe clearance at front-leg impact; too small wastes "
                                      "energy in premature contact", 0.0, 0.1),
+            descent_gain=declare(self, "descent_gain", d.descent_gain,
+                                 "[-] share of leg_kp, leg_kd during the fall; high gains yank whirling legs and "
+                                 "take pitch momentum from the body", 0.0, 2.0),
+            reach_torque=declare(self, "reach_torque", d.reach_torque,
+                                 "[N m] per motor, on decompression: swings middle and rear toes down to the "
+                                 "ground before the LP takes over", 0.0, 6.0),
+            stale_timeout=declare(self, "stale_timeout", d.stale_timeout,
+                                  "[s] a gap between measurements this long aborts the attempt", 0.004, 1.0),
         )
         d_s = SweepConfig()
         self.sweep_cfg = SweepConfig(
@@ -64,9 +72,10 @@ class ThrustOptimizerNode(Node):
             kd=declare(self, "open_loop.kd", d_s.kd, "[N m s/rad] open-loop PD damping per motor", 0.0, 10.0),
         )
         self.lp_method = declare(self, "lp_method", "geometric", "LP solver: 'geometric', 'osqp' or 'highs'")
-        self.tail_margin = declare(self, "tail_force_margin", 0.0,
+        self.tail_margin = declare(self, "tail_force_margin", DEFAULT_TAIL_FORCE_MARGIN,
                                    "[N] the LP keeps the model's tail normal force above this (0: the paper's F_zc >= 0); "
-                                   "the rigid model misses the compliant legs' stored energy, so 0 lets the tail lift", 0.0, 80.0)
+                                   "the rigid model misses the compliant legs' stored energy, so 0 lets the tail lift; "
+                                   "too high and no thrust can flip", 0.0, 80.0)
         self.input_timeout = declare(self, "input_timeout", 0.02,
                                      "[s] inputs older than this (node clock) give zero torque", 0.001, 1.0)
         self.machine = self.make_machine(self.controller)
@@ -233,7 +242,8 @@ class ThrustOptimizerNode(Node):
         else:
             goal_handle.abort()
         self.goal = None
-        self.machine.phase = Phase.IDLE
+        if self.machine.phase != Phase.FLIPPED:  # a flipped robot keeps standing
+            self.machine.phase = Phase.IDLE
         return res
 
     def finish_if_done(self):

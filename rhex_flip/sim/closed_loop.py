@@ -16,7 +16,7 @@ import numpy as np
 from rhex_flip.control.attitude import AttitudeEstimator
 from rhex_flip.control.duty_map import DutyMapper
 from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
-from rhex_flip.control.max_thrust import MaxThrust
+from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
 from rhex_flip.control.open_loop import OpenLoopSweep
 from rhex_flip.control.stiction import StictionDetector
 from rhex_flip.model import kinematics as kin
@@ -65,7 +65,7 @@ def body_energy(robot: RobotParams, truth, z_rest: float) -> float:
 def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, controller: str = "model_based",
              seed: int = 1, t_max: float = 8.0, rest_time: float = 0.5, flip_config: FlipConfig = FlipConfig(),
              max_thrusts: int | None = None, settle_after_flip: float = 0.5,
-             tail_force_margin: float = 0.0) -> TrialLog:
+             tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN) -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log."""
     sim = Simulator(robot, sim_params, surface, seed=seed)
     dt = sim_params.control_period

@@ -51,7 +51,7 @@ class TrialOptions:
     rest_before_goal: float = 1.0        # [s] sim time at rest before the goal is sent
     sim_timeout: float = 12.0            # [s] of sim time after the goal before giving up
     wall_timeout: float = 300.0          # [s] of wall time for the whole trial
-    after_flip: float = 0.5              # [s] keep recording after the result
+    after_flip: float = 1.5              # [s] keep recording after the result (the landing)
     overrides: dict = field(default_factory=dict)  # node -> {parameter: value}
 
 
@@ -118,7 +118,13 @@ class _Client(Node):
         common = self.truth.keys() & self.attitude.keys()
         if not common:
             return None
-        return max(abs(self.truth[k] - self.attitude[k]) for k in common)
+        return max(abs(math.remainder(self.truth[k] - self.attitude[k], 2 * math.pi)) for k in common)
+
+    def upright(self) -> bool | None:
+        """Ground truth at the end: the robot lies on its other face (pitch near +-pi)."""
+        if not self.truth:
+            return None
+        return abs(self.truth[max(self.truth)]) > math.pi - 0.5
 
 
 def _with_pause(opts: TrialOptions) -> dict:
@@ -188,7 +194,11 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             _linger(executor, client, opts.after_flip, t_wall, opts.wall_timeout)
         summary.bag = str(recorder.path)
         if result is not None:
-            summary.success, summary.thrusts = bool(result.success), int(result.thrusts)
+            # Success: the controller saw the flip and, where ground truth exists, the robot
+            # really came to lie right side up.
+            upright = client.upright()
+            summary.success = bool(result.success) and upright is not False
+            summary.thrusts = int(result.thrusts)
             summary.max_pitch, summary.message = float(result.max_pitch), result.message
             summary.flip_time = float(result.duration) if result.success else None
         else:
