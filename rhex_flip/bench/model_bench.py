@@ -7,7 +7,9 @@ torque) it prints median and p99 microseconds per call of
 maximal_thrust (model assembly + LP), and of solve() by "geometric", "osqp"
 and "highs" on the same LPs, and the OSQP/geometric speed ratio. Targets:
 geometric median <= 30 us and >= 20x faster than OSQP; full cycle median
-<= 150 us, p99 <= 400 us.
+<= 150 us, p99 <= 400 us. A third column, the p99 of each problem's fastest
+of its repeated calls, separates the computation from preemption by other
+processes on a shared machine.
 """
 from __future__ import annotations
 
@@ -25,19 +27,19 @@ from .operating_region import random_state
 
 
 def _times(fn, args_list, repeat: int) -> np.ndarray:
-    """Seconds per call, one entry per call (each argument set called ``repeat`` times)."""
-    out = []
+    """Seconds per call, shape (problems, repeat): each argument set called ``repeat`` times."""
+    out = np.empty((len(args_list), repeat))
     clock = time.perf_counter
-    for args in args_list:
-        for _ in range(repeat):
+    for i, args in enumerate(args_list):
+        for k in range(repeat):
             t0 = clock()
             fn(*args)
-            out.append(clock() - t0)
-    return np.array(out)
+            out[i, k] = clock() - t0
+    return out
 
 
 def run(problems: int = 1000, repeat: int = 5, seed: int = 0, surface: str = "linoleum") -> dict:
-    """Benchmark figures: {name: (median_us, p99_us)} plus 'osqp/geometric'."""
+    """Benchmark figures: {name: (median_us, p99_us, p99_us of per-problem best)} plus 'osqp/geometric'."""
     robot, surf = load_robot(), load_surface(surface)
     rng = np.random.default_rng(seed)
     cases = []
@@ -51,8 +53,11 @@ def run(problems: int = 1000, repeat: int = 5, seed: int = 0, surface: str = "li
     figures = {"full cycle": _times(maximal_thrust, cases, repeat)}
     for method in METHODS:
         solve(lps[0][0], method)
-        figures[f"LP {method}"] = _times(lambda pr, m=method: solve(pr, m), lps, repeat if method == "geometric" else 1)
-    stats = {k: (float(np.median(t)) * 1e6, float(np.percentile(t, 99)) * 1e6) for k, t in figures.items()}
+        figures[f"LP {method}"] = _times(lambda pr, m=method: solve(pr, m), lps, repeat if method == "geometric" else 2)
+    # (median, p99) over all calls, and p99 of each problem's fastest call: the latter drops the calls
+    # that another process on the machine preempted, the former keeps them
+    stats = {k: (float(np.median(t)) * 1e6, float(np.percentile(t, 99)) * 1e6,
+                 float(np.percentile(t.min(axis=1), 99)) * 1e6) for k, t in figures.items()}
     stats["osqp/geometric"] = stats["LP osqp"][0] / stats["LP geometric"][0]
     stats["n"] = (len(cases), len(lps), sum(c.ok for c in cycles))
     return stats
@@ -69,9 +74,9 @@ def main(argv=None) -> int:
     n_states, n_lps, n_ok = stats.pop("n")
     ratio = stats.pop("osqp/geometric")
     print(f"{n_states} operating-region states, {n_lps} LPs ({n_ok} with an allowed torque)")
-    print(f"{'':18s} {'median us':>10s} {'p99 us':>10s}")
-    for name, (med, p99) in stats.items():
-        print(f"{name:18s} {med:10.1f} {p99:10.1f}")
+    print(f"{'':18s} {'median us':>10s} {'p99 us':>10s} {'p99 best-of-repeats us':>23s}")
+    for name, (med, p99, p99_best) in stats.items():
+        print(f"{name:18s} {med:10.1f} {p99:10.1f} {p99_best:23.1f}")
     print(f"OSQP / geometric median ratio: {ratio:.1f}x")
     return 0
 
