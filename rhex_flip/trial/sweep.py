@@ -1,0 +1,358 @@
+"""flip_sweep: N seeded simulated flip trials per scenario, summarised like the paper's Table IV.
+
+A scenario is SURFACE[:CONTROLLER] (a file of config/surfaces/, controller
+model_based by default or open_loop). Trials run in --jobs worker processes
+(multiprocessing 'spawn'); each worker is its own ROS 2 domain
+(ROS_DOMAIN_ID = --domain-base + worker index, discovery on localhost only),
+set before rclpy is imported, and runs its trials one after another with the
+five nodes in its own process, lockstep on sim time (run_trial,
+single_process=True): a trial is deterministic in its seed.
+
+Writes into --out: logs/worker_<i>.log (the nodes' console output), trials.jsonl (one TrialSummary JSON object per trial, in
+completion order; failed runs carry "error"), sweep.csv and sweep.md (one row
+per scenario, with the paper's Table IV values beside). Bags (~1 MB per second
+of trial) are deleted once summarised unless --keep-bags. Progress goes to
+stderr as plain text. Exit 0 when every trial ran, 1 when some could not run,
+2 on bad arguments.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import multiprocessing as mp
+import os
+import shutil
+import statistics
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+from rhex_flip.model.params import ParameterError, load_surface
+
+CONTROLLERS = ("model_based", "open_loop")
+DEFAULT_SCENARIOS = ("linoleum", "carpet", "asphalt", "packed_dirt", "thin_grass", "thick_grass",
+                     "linoleum_scaled", "linoleum:open_loop")
+
+# The paper's results (Table IV; Sec. VI for linoleum, the cut torque limits and the open-loop controller).
+PAPER = {
+    "packed_dirt": {"mu_t": "0.55", "success": "100 %", "thrusts": "1", "note": ""},
+    "asphalt": {"mu_t": "0.6", "success": "100 %", "thrusts": "1", "note": ""},
+    "carpet": {"mu_t": "0.7", "success": "100 %", "thrusts": "1", "note": ""},
+    "thin_grass": {"mu_t": "-", "success": "90 %", "thrusts": "1", "note": ""},
+    "thick_grass": {"mu_t": "-", "success": "0 %", "thrusts": "-", "note": ""},
+    "linoleum": {"mu_t": "0.39", "success": "100 %", "thrusts": "1", "note": "tail stays down"},
+    "linoleum_scaled": {"mu_t": "0.39", "success": "100 % (10/10)", "thrusts": "3", "note": "limits cut 20/20/90 %"},
+    "linoleum:open_loop": {"mu_t": "0.39", "success": "0 %", "thrusts": "-", "note": "max pitch ~0.75 rad"},
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    surface: str
+    controller: str = "model_based"
+
+    @property
+    def name(self) -> str:
+        return self.surface if self.controller == "model_based" else f"{self.surface}:{self.controller}"
+
+    @classmethod
+    def parse(cls, text: str) -> "Scenario":
+        surface, _, controller = text.strip().partition(":")
+        controller = controller or "model_based"
+        if controller not in CONTROLLERS:
+            raise ValueError(f"scenario '{text}': controller must be one of {', '.join(CONTROLLERS)}")
+        load_surface(surface)  # ParameterError names the known surfaces
+        return cls(surface, controller)
+
+
+# -- worker processes ---------------------------------------------------------------------------------
+def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_timeout: float | None, log: str):
+    """Worker process: its own ROS domain, then trials from `tasks` until None.
+
+    The nodes' console output goes to the worker's log file, not over the progress bar.
+    """
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    sys.stdout = os.fdopen(1, "w", buffering=1)
+    sys.stderr = os.fdopen(2, "w", buffering=1)
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+    from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial  # after the domain is set
+
+    while (task := tasks.get()) is not None:
+        surface, controller, seed, bag = task
+        record = {"scenario": Scenario(surface, controller).name, "surface": surface, "controller": controller,
+                  "seed": seed, "worker": index, "domain_id": domain_id}
+        t0 = time.monotonic()
+        try:
+            opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True)
+            if sim_timeout:
+                opts.sim_timeout = sim_timeout
+            record.update(run_trial(opts).as_dict())
+            record["error"] = None
+        except (TrialError, Exception) as exc:  # one bad trial must not end the sweep
+            record.update(error=f"{type(exc).__name__}: {exc}", wall_time=time.monotonic() - t0)
+        if not keep_bags:
+            shutil.rmtree(bag, ignore_errors=True)
+            record["bag_deleted"] = True
+        results.put(record)
+
+
+class Progress:
+    """A plain-text progress bar on stderr (redrawn in place on a terminal, one line per trial otherwise)."""
+
+    def __init__(self, total: int, stream=sys.stderr, width: int = 30):
+        self.total, self.done, self.stream, self.width = total, 0, stream, width
+        self.t0 = time.monotonic()
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def line(self, last: str = "") -> str:
+        frac = self.done / self.total if self.total else 1.0
+        filled = int(round(frac * self.width))
+        elapsed = time.monotonic() - self.t0
+        eta = elapsed / self.done * (self.total - self.done) if self.done else math.nan
+        eta_text = "--:--" if math.isnan(eta) else _mmss(eta)
+        return (f"[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} "
+                f"elapsed {_mmss(elapsed)} eta {eta_text}  {last}")
+
+    def update(self, record: dict):
+        self.done += 1
+        text = self.line(_outcome(record))
+        if self.tty:
+            self.stream.write("\r\033[K" + text + ("\n" if self.done == self.total else ""))
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def _mmss(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    return f"{m:02d}:{s:02d}"
+
+
+def _outcome(r: dict) -> str:
+    head = f"{r['scenario']} s{r['seed']}: "
+    if r.get("error"):
+        return head + "ERROR " + r["error"].splitlines()[0][:80]
+    verdict = "flipped" if r["success"] else "no flip"
+    return head + f"{verdict}, {r['thrusts']} thrust(s), max pitch {r['max_pitch']:.2f} rad, {r['wall_time']:.1f} s"
+
+
+def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int = 2, domain_base: int | None = None,
+              keep_bags: bool = False, sim_timeout: float | None = None, progress: Progress | None = None) -> list[dict]:
+    """Run every (scenario, seed) trial in `jobs` spawned worker processes; returns the per-trial records."""
+    out.mkdir(parents=True, exist_ok=True)
+    bags = out / "bags"
+    tasks = [(sc.surface, sc.controller, seed, str(bags / f"{sc.name.replace(':', '_')}_s{seed}"))
+             for sc in scenarios for seed in seeds]
+    for *_, bag in tasks:
+        if Path(bag).exists():
+            raise FileExistsError(f"{bag} exists already: choose another --out")
+    jobs = max(1, min(jobs, len(tasks)))
+    if domain_base is None:
+        domain_base = 1 + os.getpid() % (101 - jobs)
+    ctx = mp.get_context("spawn")
+    task_q, result_q = ctx.Queue(), ctx.Queue()
+    for t in tasks:
+        task_q.put(t)
+    for _ in range(jobs):
+        task_q.put(None)
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    workers = [ctx.Process(target=_worker, args=(i, domain_base + i, task_q, result_q, keep_bags, sim_timeout,
+                                                 str(logs / f"worker_{i}.log")),
+                           name=f"flip_sweep_worker_{i}", daemon=True) for i in range(jobs)]
+    for w in workers:
+        w.start()
+    records = []
+    with (out / "trials.jsonl").open("w") as log:
+        try:
+            while len(records) < len(tasks):
+                try:
+                    r = result_q.get(timeout=5.0)
+                except Exception:  # queue.Empty: check that the workers are still there
+                    if not any(w.is_alive() for w in workers) and result_q.empty():
+                        raise RuntimeError(f"all workers exited after {len(records)} of {len(tasks)} trials")
+                    continue
+                records.append(r)
+                log.write(json.dumps(r) + "\n")
+                log.flush()
+                if progress:
+                    progress.update(r)
+        finally:
+            for w in workers:
+                w.join(timeout=10.0)
+                if w.is_alive():
+                    w.terminate()
+                    w.join()
+    if not keep_bags and bags.is_dir() and not any(bags.iterdir()):
+        bags.rmdir()
+    return records
+
+
+# -- the table ------------------------------------------------------------------------------------------
+def _mean_std(values) -> tuple[float | None, float | None]:
+    values = [v for v in values if v is not None]
+    if not values:
+        return None, None
+    return statistics.fmean(values), (statistics.pstdev(values) if len(values) > 1 else 0.0)
+
+
+def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
+    """One row per scenario (in the given order) from the per-trial records."""
+    rows = []
+    for sc in scenarios:
+        mine = [r for r in records if r["scenario"] == sc.name]
+        ran = [r for r in mine if not r.get("error")]
+        flipped = [r for r in ran if r["success"]]
+        thrusts = Counter(r["thrusts"] for r in flipped)
+        mode = max(sorted(thrusts), key=lambda k: thrusts[k]) if thrusts else None
+        pitch_mean, pitch_std = _mean_std([r["max_pitch"] for r in ran])
+        time_mean, time_std = _mean_std([r["flip_time"] for r in flipped])
+        lifted = [r["tail_lifted"] for r in ran if r.get("tail_lifted") is not None]
+        try:
+            mu_t = load_surface(sc.surface).mu_t
+        except ParameterError:
+            mu_t = None
+        paper = PAPER.get(sc.name, {})
+        rows.append({
+            "scenario": sc.name, "surface": sc.surface, "controller": sc.controller, "mu_t": mu_t,
+            "trials": len(ran), "errors": len(mine) - len(ran), "successes": len(flipped),
+            "success_rate": len(flipped) / len(ran) if ran else None,
+            "thrusts_mode": mode, "thrusts_min": min(thrusts) if thrusts else None,
+            "thrusts_max": max(thrusts) if thrusts else None,
+            "thrusts_all_min": min((r["thrusts"] for r in ran), default=None),
+            "thrusts_all_max": max((r["thrusts"] for r in ran), default=None),
+            "max_pitch_mean": pitch_mean, "max_pitch_std": pitch_std,
+            "flip_time_mean": time_mean, "flip_time_std": time_std,
+            "tail_lifted": sum(bool(x) for x in lifted), "tail_known": len(lifted),
+            "wall_time_mean": _mean_std([r.get("wall_time") for r in mine])[0],
+            "paper_mu_t": paper.get("mu_t", ""), "paper_success": paper.get("success", ""),
+            "paper_thrusts": paper.get("thrusts", ""), "paper_note": paper.get("note", ""),
+        })
+    return rows
+
+
+CSV_FIELDS = ("scenario", "surface", "controller", "mu_t", "trials", "errors", "successes", "success_rate",
+              "thrusts_mode", "thrusts_min", "thrusts_max", "thrusts_all_min", "thrusts_all_max",
+              "max_pitch_mean", "max_pitch_std", "flip_time_mean", "flip_time_std", "tail_lifted", "tail_known",
+              "wall_time_mean", "paper_mu_t", "paper_success", "paper_thrusts", "paper_note")
+
+
+def write_csv(rows: list[dict], path: Path) -> Path:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r[k] is None else (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]))
+                        for k in CSV_FIELDS})
+    return path
+
+
+def _pm(mean, std, digits=2) -> str:
+    return "-" if mean is None else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def _thrusts(r) -> str:
+    if r["thrusts_mode"] is None:
+        if r["thrusts_all_min"] is None:
+            return "-"
+        return f"- (no flip; {r['thrusts_all_min']}-{r['thrusts_all_max']} tried)"
+    span = "" if r["thrusts_min"] == r["thrusts_max"] else f" ({r['thrusts_min']}-{r['thrusts_max']})"
+    return f"{r['thrusts_mode']}{span}"
+
+
+def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs: int | None = None) -> str:
+    head = ("| scenario | mu_t | trials | success | thrusts (mode, range) | max pitch [rad] | flip time [s] "
+            "| tail lifted | paper success | paper thrusts | paper note |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        rate = "-" if r["success_rate"] is None else f"{100 * r['success_rate']:.0f} % ({r['successes']}/{r['trials']})"
+        errors = f", {r['errors']} could not run" if r["errors"] else ""
+        mu_t = "-" if r["mu_t"] is None else f"{r['mu_t']:g}"
+        lines.append(f"| {r['scenario']} | {mu_t} "
+                     f"| {r['trials']}{errors} | {rate} | {_thrusts(r)} | {_pm(r['max_pitch_mean'], r['max_pitch_std'])} "
+                     f"| {_pm(r['flip_time_mean'], r['flip_time_std'], 3)} | {r['tail_lifted']}/{r['tail_known']} "
+                     f"| {r['paper_success']} | {r['paper_thrusts']} | {r['paper_note']} |")
+    notes = [f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario), simulated RHex 1.5 (MuJoCo), lockstep.",
+             "mu_t: the controller's surface value (config/surfaces; thin and thick grass are estimates, the paper "
+             "gives none). Thrusts: over the successful trials. Max pitch: over all trials. Flip time: from the "
+             "goal to FLIPPED, successful trials. Tail lifted: trials whose ground truth shows the tail off the "
+             "ground during a thrust phase."]
+    if wall is not None:
+        notes.append(f"Wall time {wall:.0f} s with {jobs} worker process(es).")
+    return "\n".join(lines) + "\n\n" + "\n".join(notes) + "\n"
+
+
+def parse_seeds(args) -> list[int]:
+    if args.seed_list:
+        return [int(x) for x in args.seed_list.split(",") if x.strip()]
+    return list(range(args.first_seed, args.first_seed + args.seeds))
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="flip_sweep", description=__doc__.split("\n")[0])
+    p.add_argument("--seeds", type=int, default=10, help="trials (seeds) per scenario (default 10)")
+    p.add_argument("--first-seed", type=int, default=1, help="first seed (default 1)")
+    p.add_argument("--seed-list", help="explicit comma-separated seeds (instead of --seeds/--first-seed)")
+    p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS),
+                   help="comma-separated SURFACE[:CONTROLLER] (default: the 6 Table IV surfaces, "
+                        "linoleum_scaled and linoleum:open_loop)")
+    p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--out", help="output folder (default trials/sweep_<time>)")
+    p.add_argument("--domain-base", type=int, help="ROS_DOMAIN_ID of worker 0; worker i uses base + i "
+                                                   "(default derived from the process id)")
+    bags = p.add_mutually_exclusive_group()
+    bags.add_argument("--no-bags", dest="keep_bags", action="store_false",
+                      help="delete each bag once summarised (the default)")
+    bags.add_argument("--keep-bags", dest="keep_bags", action="store_true", help="keep every trial's bag")
+    p.set_defaults(keep_bags=False)
+    p.add_argument("--sim-timeout", type=float, help="[s] sim time after the goal before a trial gives up "
+                                                     "(default: the runner's)")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        scenarios = [Scenario.parse(s) for s in args.scenarios.split(",") if s.strip()]
+        seeds = parse_seeds(args)
+    except (ValueError, ParameterError) as exc:
+        print(f"flip_sweep: {exc}", file=sys.stderr)
+        return 2
+    if not scenarios or not seeds or args.jobs < 1:
+        print("flip_sweep: need at least one scenario, one seed and --jobs >= 1", file=sys.stderr)
+        return 2
+    if args.domain_base is not None and not 0 <= args.domain_base <= 101 - args.jobs:
+        print(f"flip_sweep: --domain-base must be in [0, {101 - args.jobs}] for {args.jobs} job(s)", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path("trials") / time.strftime("sweep_%Y%m%d_%H%M%S")
+    total = len(scenarios) * len(seeds)
+    print(f"flip_sweep: {len(scenarios)} scenario(s) x {len(seeds)} seed(s) = {total} trials, "
+          f"{args.jobs} worker(s) -> {out}", file=sys.stderr)
+    t0 = time.monotonic()
+    try:
+        records = run_sweep(scenarios, seeds, out, args.jobs, args.domain_base, args.keep_bags, args.sim_timeout,
+                            Progress(total))
+    except (FileExistsError, RuntimeError) as exc:
+        print(f"flip_sweep: {exc}", file=sys.stderr)
+        return 2
+    wall = time.monotonic() - t0
+    rows = summarise(records, scenarios)
+    write_csv(rows, out / "sweep.csv")
+    text = markdown(rows, seeds, wall, args.jobs)
+    (out / "sweep.md").write_text(text)
+    print(text)
+    print(f"wrote {out / 'sweep.md'}, {out / 'sweep.csv'}, {out / 'trials.jsonl'}", file=sys.stderr)
+    return 1 if any(r.get("error") for r in records) else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,109 @@
+"""flip_sweep: seeded trials per scenario in parallel worker processes (one ROS domain each), summarised
+like the paper's Table IV in Markdown and CSV."""
+import csv
+import io
+import json
+import statistics
+from collections import Counter
+
+import pytest
+
+from rhex_flip.trial import sweep
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "out"
+    rc = sweep.main(["--seeds", "2", "--scenarios", "linoleum,linoleum:open_loop", "--jobs", "2",
+                     "--out", str(out)])
+    return rc, out
+
+
+def records(out):
+    return [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+
+
+def test_two_seeds_two_scenarios_give_one_row_each_in_markdown_and_csv(swept):
+    rc, out = swept
+    assert rc == 0
+    md = (out / "sweep.md").read_text().splitlines()
+    table = [line for line in md if line.startswith("|")]
+    assert len(table) == 2 + 2  # header, rule, one row per scenario
+    assert table[2].startswith("| linoleum |") and table[3].startswith("| linoleum:open_loop |")
+    rows = list(csv.DictReader((out / "sweep.csv").open()))
+    assert [r["scenario"] for r in rows] == ["linoleum", "linoleum:open_loop"]
+    assert all(r["trials"] == "2" and r["errors"] == "0" for r in rows)
+    assert rows[0]["paper_success"] == "100 %" and rows[1]["paper_note"] == "max pitch ~0.75 rad"
+
+
+def test_table_values_are_those_of_the_per_trial_json(swept):
+    _, out = swept
+    recs = records(out)
+    assert sorted((r["scenario"], r["seed"]) for r in recs) == [
+        ("linoleum", 1), ("linoleum", 2), ("linoleum:open_loop", 1), ("linoleum:open_loop", 2)]
+    for row in csv.DictReader((out / "sweep.csv").open()):
+        mine = [r for r in recs if r["scenario"] == row["scenario"]]
+        flipped = [r for r in mine if r["success"]]
+        assert int(row["successes"]) == len(flipped)
+        assert float(row["success_rate"]) == pytest.approx(len(flipped) / len(mine))
+        pitch = [r["max_pitch"] for r in mine]
+        assert float(row["max_pitch_mean"]) == pytest.approx(statistics.fmean(pitch), rel=1e-5)
+        assert float(row["max_pitch_std"]) == pytest.approx(statistics.pstdev(pitch), rel=1e-4, abs=1e-6)
+        assert int(row["tail_lifted"]) == sum(bool(r["tail_lifted"]) for r in mine)
+        if flipped:
+            mode = Counter(r["thrusts"] for r in flipped).most_common(1)[0][0]
+            assert int(row["thrusts_mode"]) == mode
+            assert float(row["flip_time_mean"]) == pytest.approx(
+                statistics.fmean(r["flip_time"] for r in flipped), rel=1e-5)
+        else:
+            assert row["thrusts_mode"] == "" and row["flip_time_mean"] == ""
+
+
+def test_each_worker_runs_on_its_own_ros_domain_and_bags_are_deleted(swept):
+    _, out = swept
+    recs = records(out)
+    domains = {r["worker"]: r["domain_id"] for r in recs}
+    assert len(domains) == 2 and len(set(domains.values())) == 2
+    assert all(r["bag_deleted"] for r in recs)
+    assert not (out / "bags").exists()
+    assert all((out / "logs" / f"worker_{w}.log").is_file() for w in domains)
+
+
+def test_summary_counts_failed_runs_apart_and_thrusts_over_successes():
+    recs = [
+        {"scenario": "carpet", "seed": 1, "success": True, "thrusts": 1, "max_pitch": 1.4, "flip_time": 0.5,
+         "tail_lifted": False, "wall_time": 3.0, "error": None},
+        {"scenario": "carpet", "seed": 2, "success": True, "thrusts": 3, "max_pitch": 1.5, "flip_time": 2.5,
+         "tail_lifted": True, "wall_time": 3.0, "error": None},
+        {"scenario": "carpet", "seed": 3, "success": True, "thrusts": 1, "max_pitch": 1.6, "flip_time": 0.6,
+         "tail_lifted": False, "wall_time": 3.0, "error": None},
+        {"scenario": "carpet", "seed": 4, "success": False, "thrusts": 5, "max_pitch": 0.7, "flip_time": None,
+         "tail_lifted": None, "wall_time": 3.0, "error": None},
+        {"scenario": "carpet", "seed": 5, "error": "TrialError: boom", "wall_time": 1.0},
+    ]
+    (row,) = sweep.summarise(recs, [sweep.Scenario("carpet")])
+    assert (row["trials"], row["errors"], row["successes"]) == (4, 1, 3)
+    assert row["success_rate"] == pytest.approx(0.75)
+    assert (row["thrusts_mode"], row["thrusts_min"], row["thrusts_max"]) == (1, 1, 3)
+    assert row["max_pitch_mean"] == pytest.approx(1.3)
+    assert row["flip_time_mean"] == pytest.approx(3.6 / 3)
+    assert (row["tail_lifted"], row["tail_known"]) == (1, 3)
+    assert row["mu_t"] == 0.7 and row["paper_success"] == "100 %"
+    md = sweep.markdown([row], [1, 2, 3, 4, 5])
+    assert "| carpet | 0.7 | 4, 1 could not run | 75 % (3/4) | 1 (1-3) | 1.30 ± 0.35 |" in md
+
+
+def test_scenarios_name_a_surface_and_optionally_a_controller():
+    assert sweep.Scenario.parse("linoleum:open_loop") == sweep.Scenario("linoleum", "open_loop")
+    assert sweep.Scenario.parse("carpet").name == "carpet"
+    with pytest.raises(ValueError, match="controller"):
+        sweep.Scenario.parse("carpet:magic")
+    assert sweep.main(["--scenarios", "moon_dust", "--out", "/nonexistent/x"]) == 2
+
+
+def test_progress_bar_is_plain_text_with_count_and_eta():
+    stream = io.StringIO()
+    p = sweep.Progress(4, stream=stream, width=8)
+    p.update({"scenario": "carpet", "seed": 1, "success": True, "thrusts": 1, "max_pitch": 1.4, "wall_time": 2.0})
+    line = stream.getvalue()
+    assert line.startswith("[##......] 1/4 elapsed 00:00 eta ") and "carpet s1: flipped, 1 thrust(s)" in line
