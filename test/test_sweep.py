@@ -50,11 +50,13 @@ def test_table_values_are_those_of_the_per_trial_json(swept):
         assert float(row["max_pitch_mean"]) == pytest.approx(statistics.fmean(pitch), rel=1e-5)
         assert float(row["max_pitch_std"]) == pytest.approx(statistics.pstdev(pitch), rel=1e-4, abs=1e-6)
         assert int(row["tail_lifted"]) == sum(bool(r["tail_lifted"]) for r in mine)
-        if flipped:
-            mode = Counter(r["thrusts"] for r in flipped).most_common(1)[0][0]
+        reported = [r for r in mine if r["flip_time"] is not None]  # the controller reached FLIPPED
+        assert int(row["flipped_reported"]) == len(reported) >= len(flipped)
+        if reported:
+            mode = Counter(r["thrusts"] for r in reported).most_common(1)[0][0]
             assert int(row["thrusts_mode"]) == mode
             assert float(row["flip_time_mean"]) == pytest.approx(
-                statistics.fmean(r["flip_time"] for r in flipped), rel=1e-5)
+                statistics.fmean(r["flip_time"] for r in reported), rel=1e-5)
         else:
             assert row["thrusts_mode"] == "" and row["flip_time_mean"] == ""
 
@@ -69,7 +71,7 @@ def test_each_worker_runs_on_its_own_ros_domain_and_bags_are_deleted(swept):
     assert all((out / "logs" / f"worker_{w}.log").is_file() for w in domains)
 
 
-def test_summary_counts_failed_runs_apart_and_thrusts_over_successes():
+def test_summary_counts_failed_runs_apart_and_thrusts_over_reported_flips():
     recs = [
         {"scenario": "carpet", "seed": 1, "success": True, "thrusts": 1, "max_pitch": 1.4, "flip_time": 0.5,
          "tail_lifted": False, "wall_time": 3.0, "error": None},
@@ -80,17 +82,20 @@ def test_summary_counts_failed_runs_apart_and_thrusts_over_successes():
         {"scenario": "carpet", "seed": 4, "success": False, "thrusts": 5, "max_pitch": 0.7, "flip_time": None,
          "tail_lifted": None, "wall_time": 3.0, "error": None},
         {"scenario": "carpet", "seed": 5, "error": "TrialError: boom", "wall_time": 1.0},
+        # FLIPPED reported, but the ground truth does not lie upright at the end: not a success.
+        {"scenario": "carpet", "seed": 6, "success": False, "thrusts": 1, "max_pitch": 1.45, "flip_time": 0.7,
+         "tail_lifted": True, "wall_time": 3.0, "error": None},
     ]
     (row,) = sweep.summarise(recs, [sweep.Scenario("carpet")])
-    assert (row["trials"], row["errors"], row["successes"]) == (4, 1, 3)
-    assert row["success_rate"] == pytest.approx(0.75)
+    assert (row["trials"], row["errors"], row["successes"], row["flipped_reported"]) == (5, 1, 3, 4)
+    assert row["success_rate"] == pytest.approx(0.6)
     assert (row["thrusts_mode"], row["thrusts_min"], row["thrusts_max"]) == (1, 1, 3)
-    assert row["max_pitch_mean"] == pytest.approx(1.3)
-    assert row["flip_time_mean"] == pytest.approx(3.6 / 3)
-    assert (row["tail_lifted"], row["tail_known"]) == (1, 3)
+    assert row["max_pitch_mean"] == pytest.approx(1.33)
+    assert row["flip_time_mean"] == pytest.approx(4.3 / 4)
+    assert (row["tail_lifted"], row["tail_known"]) == (2, 4)
     assert row["mu_t"] == 0.7 and row["paper_success"] == "100 %"
-    md = sweep.markdown([row], [1, 2, 3, 4, 5])
-    assert "| carpet | 0.7 | 4, 1 could not run | 75 % (3/4) | 1 (1-3) | 1.30 ± 0.35 |" in md
+    md = sweep.markdown([row], [1, 2, 3, 4, 5, 6])
+    assert "| carpet | 0.7 | 5, 1 could not run | 60 % (3/5) | 4 | 1 (1-3) | 1.33 ± 0.32 | 1.075 ± 0.826 | 2/4 |" in md
 
 
 def test_scenarios_name_a_surface_and_optionally_a_controller():
@@ -107,3 +112,15 @@ def test_progress_bar_is_plain_text_with_count_and_eta():
     p.update({"scenario": "carpet", "seed": 1, "success": True, "thrusts": 1, "max_pitch": 1.4, "wall_time": 2.0})
     line = stream.getvalue()
     assert line.startswith("[##......] 1/4 elapsed 00:00 eta ") and "carpet s1: flipped, 1 thrust(s)" in line
+
+
+def test_table_only_rewrites_the_same_table_from_trials_jsonl(swept, tmp_path):
+    _, out = swept
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "trials.jsonl").write_text((out / "trials.jsonl").read_text())
+    assert sweep.main(["--table-only", "--out", str(copy)]) == 0
+    assert (copy / "sweep.csv").read_text() == (out / "sweep.csv").read_text()
+    table = [line for line in (copy / "sweep.md").read_text().splitlines() if line.startswith("|")]
+    assert table == [line for line in (out / "sweep.md").read_text().splitlines() if line.startswith("|")]
+    assert sweep.main(["--table-only", "--out", str(tmp_path / "nothing")]) == 2

@@ -16,14 +16,22 @@ a Fig. 8-like PNG next to the first bag (or --out), with the best mu_t.
 Every message of the suite carries the stamp of the sensor sample it answers,
 so states, torques and contacts are joined on header stamps (the latest at or
 before a sample, within --stamp-tolerance, on bags that do not share stamps
-exactly). The command stamped t_k drives the motors from t_k to t_k+1, so the
-prediction is the left-point (zero-order-hold) integral
-    rate_pred(t_k+1) = rate_pred(t_k) + alpha_dd(state_k, tau_k) (t_k+1 - t_k),
-each phase run extended to the first sample after it (the last command's effect).
+exactly). The duty computed from sample k acts from about t_k+1 (robot; the
+sim's duty latch likewise), so interval [t_k, t_k+1] carries the command of
+sample k - delay (--delay, default 1), and the prediction is the left-point
+(zero-order-hold) integral
+    rate_pred(t_k+1) = rate_pred(t_k) + alpha_dd(state_k, tau on [t_k, t_k+1]) (t_k+1 - t_k),
+each phase run extended to the first sample after it.
 States where the model is not ok (singular A, eq. 12 jamming, inconsistent
-contact, inputs out of range) or a torque is missing are skipped: the last
-prediction of alpha_dd is held, and they are counted. Ground truth is not
-read: this works on robot bags.
+contact, inputs out of range), where the optimizer logged that its own model
+had no consistent torque (HipTorque.fallback) or where a torque is missing are
+skipped: the last prediction of alpha_dd is held, and they are counted.
+Ground truth is not read: this works on robot bags.
+
+Options beyond the paper: --phases (e.g. THRUST_I only), --torque measured
+(joint_states effort instead of the command), --rotor-inertia (the reflected
+rotor inertia times the hip acceleration taken off the torque: the model's
+legs are massless and it has no rotors), --join (THRUST_I + THRUST_II as one run).
 """
 from __future__ import annotations
 
@@ -283,10 +291,10 @@ def predict_run(robot: RobotParams, surface: SurfaceParams, s: Samples, first: i
                 tau: np.ndarray | None = None) -> RunFit:
     """Integrate the model's alpha_dd over samples [first, end) from the measured rate at first.
 
-    tau: (n, 3) interval torques (interval_torques); default the logged commands.
-    The prediction also covers sample `end` (if logged): the last command acts until then.
+    tau: (n, 3) interval torques; default interval_torques(robot, s), the logged commands one period late.
+    The prediction also covers sample `end` (if logged): the last interval's torque acts until then.
     """
-    tau = s.pair_torque if tau is None else tau
+    tau = interval_torques(robot, s) if tau is None else tau
     last = min(end, len(s.t) - 1)
     idx = np.arange(first, last + 1)
     pred = np.empty(len(idx))

@@ -70,7 +70,8 @@ class Scenario:
 
 
 # -- worker processes ---------------------------------------------------------------------------------
-def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_timeout: float | None, log: str):
+def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_timeout: float | None, log: str,
+            sim_params: str | None = None):
     """Worker process: its own ROS domain, then trials from `tasks` until None.
 
     The nodes' console output goes to the worker's log file, not over the progress bar.
@@ -89,10 +90,11 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     while (task := tasks.get()) is not None:
         surface, controller, seed, bag = task
         record = {"scenario": Scenario(surface, controller).name, "surface": surface, "controller": controller,
-                  "seed": seed, "worker": index, "domain_id": domain_id}
+                  "seed": seed, "worker": index, "domain_id": domain_id, "sim_params": sim_params}
         t0 = time.monotonic()
         try:
-            opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True)
+            opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True,
+                                sim_params_file=sim_params)
             if sim_timeout:
                 opts.sim_timeout = sim_timeout
             record.update(run_trial(opts).as_dict())
@@ -146,7 +148,8 @@ def _outcome(r: dict) -> str:
 
 
 def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int = 2, domain_base: int | None = None,
-              keep_bags: bool = False, sim_timeout: float | None = None, progress: Progress | None = None) -> list[dict]:
+              keep_bags: bool = False, sim_timeout: float | None = None, progress: Progress | None = None,
+              sim_params: str | None = None) -> list[dict]:
     """Run every (scenario, seed) trial in `jobs` spawned worker processes; returns the per-trial records."""
     out.mkdir(parents=True, exist_ok=True)
     bags = out / "bags"
@@ -167,7 +170,7 @@ def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int 
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     workers = [ctx.Process(target=_worker, args=(i, domain_base + i, task_q, result_q, keep_bags, sim_timeout,
-                                                 str(logs / f"worker_{i}.log")),
+                                                 str(logs / f"worker_{i}.log"), sim_params),
                            name=f"flip_sweep_worker_{i}", daemon=True) for i in range(jobs)]
     for w in workers:
         w.start()
@@ -212,10 +215,13 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
         mine = [r for r in records if r["scenario"] == sc.name]
         ran = [r for r in mine if not r.get("error")]
         flipped = [r for r in ran if r["success"]]
-        thrusts = Counter(r["thrusts"] for r in flipped)
+        # The controller reached FLIPPED (flip_time is set): thrusts and flip time count these.
+        # success also needs the ground truth upright at the end (run_trial).
+        reported = [r for r in ran if r.get("flip_time") is not None]
+        thrusts = Counter(r["thrusts"] for r in reported)
         mode = max(sorted(thrusts), key=lambda k: thrusts[k]) if thrusts else None
         pitch_mean, pitch_std = _mean_std([r["max_pitch"] for r in ran])
-        time_mean, time_std = _mean_std([r["flip_time"] for r in flipped])
+        time_mean, time_std = _mean_std([r["flip_time"] for r in reported])
         lifted = [r["tail_lifted"] for r in ran if r.get("tail_lifted") is not None]
         try:
             mu_t = load_surface(sc.surface).mu_t
@@ -225,7 +231,7 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
         rows.append({
             "scenario": sc.name, "surface": sc.surface, "controller": sc.controller, "mu_t": mu_t,
             "trials": len(ran), "errors": len(mine) - len(ran), "successes": len(flipped),
-            "success_rate": len(flipped) / len(ran) if ran else None,
+            "success_rate": len(flipped) / len(ran) if ran else None, "flipped_reported": len(reported),
             "thrusts_mode": mode, "thrusts_min": min(thrusts) if thrusts else None,
             "thrusts_max": max(thrusts) if thrusts else None,
             "thrusts_all_min": min((r["thrusts"] for r in ran), default=None),
@@ -241,6 +247,7 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
 
 
 CSV_FIELDS = ("scenario", "surface", "controller", "mu_t", "trials", "errors", "successes", "success_rate",
+              "flipped_reported",
               "thrusts_mode", "thrusts_min", "thrusts_max", "thrusts_all_min", "thrusts_all_max",
               "max_pitch_mean", "max_pitch_std", "flip_time_mean", "flip_time_std", "tail_lifted", "tail_known",
               "wall_time_mean", "paper_mu_t", "paper_success", "paper_thrusts", "paper_note")
@@ -264,28 +271,34 @@ def _thrusts(r) -> str:
     if r["thrusts_mode"] is None:
         if r["thrusts_all_min"] is None:
             return "-"
-        return f"- (no flip; {r['thrusts_all_min']}-{r['thrusts_all_max']} tried)"
+        lo, hi = r["thrusts_all_min"], r["thrusts_all_max"]
+        return f"- (no flip; {lo if lo == hi else f'{lo}-{hi}'} tried)"
     span = "" if r["thrusts_min"] == r["thrusts_max"] else f" ({r['thrusts_min']}-{r['thrusts_max']})"
     return f"{r['thrusts_mode']}{span}"
 
 
-def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs: int | None = None) -> str:
-    head = ("| scenario | mu_t | trials | success | thrusts (mode, range) | max pitch [rad] | flip time [s] "
-            "| tail lifted | paper success | paper thrusts | paper note |")
+def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs: int | None = None,
+             sim_params: str | None = None) -> str:
+    head = ("| scenario | mu_t | trials | success | FLIPPED reported | thrusts (mode, range) | max pitch [rad] "
+            "| flip time [s] | tail lifted | paper success | paper thrusts | paper note |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         rate = "-" if r["success_rate"] is None else f"{100 * r['success_rate']:.0f} % ({r['successes']}/{r['trials']})"
         errors = f", {r['errors']} could not run" if r["errors"] else ""
         mu_t = "-" if r["mu_t"] is None else f"{r['mu_t']:g}"
         lines.append(f"| {r['scenario']} | {mu_t} "
-                     f"| {r['trials']}{errors} | {rate} | {_thrusts(r)} | {_pm(r['max_pitch_mean'], r['max_pitch_std'])} "
+                     f"| {r['trials']}{errors} | {rate} | {r['flipped_reported']} | {_thrusts(r)} "
+                     f"| {_pm(r['max_pitch_mean'], r['max_pitch_std'])} "
                      f"| {_pm(r['flip_time_mean'], r['flip_time_std'], 3)} | {r['tail_lifted']}/{r['tail_known']} "
                      f"| {r['paper_success']} | {r['paper_thrusts']} | {r['paper_note']} |")
     notes = [f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario), simulated RHex 1.5 (MuJoCo), lockstep.",
              "mu_t: the controller's surface value (config/surfaces; thin and thick grass are estimates, the paper "
-             "gives none). Thrusts: over the successful trials. Max pitch: over all trials. Flip time: from the "
-             "goal to FLIPPED, successful trials. Tail lifted: trials whose ground truth shows the tail off the "
-             "ground during a thrust phase."]
+             "gives none). Success: the controller reached FLIPPED and the ground truth lies upright at the end. "
+             "FLIPPED reported: trials whose controller reached FLIPPED; thrusts and flip time (goal to FLIPPED) "
+             "are over these. Max pitch: over all trials. Tail lifted: trials whose ground truth shows the tail "
+             "off the ground during a thrust phase."]
+    if sim_params:
+        notes.append(f"Simulated plant with --sim-params {sim_params} (the controller keeps its surface values).")
     if wall is not None:
         notes.append(f"Wall time {wall:.0f} s with {jobs} worker process(es).")
     return "\n".join(lines) + "\n\n" + "\n".join(notes) + "\n"
@@ -314,9 +327,32 @@ def parse_args(argv):
                       help="delete each bag once summarised (the default)")
     bags.add_argument("--keep-bags", dest="keep_bags", action="store_true", help="keep every trial's bag")
     p.set_defaults(keep_bags=False)
+    p.add_argument("--sim-params", help="sim-only YAML for every trial (format of config/sim.yaml, optional "
+                                        "override: for model-mismatch studies)")
+    p.add_argument("--table-only", action="store_true",
+                   help="run nothing: rewrite sweep.md and sweep.csv of --out from its trials.jsonl")
     p.add_argument("--sim-timeout", type=float, help="[s] sim time after the goal before a trial gives up "
                                                      "(default: the runner's)")
     return p.parse_args(argv)
+
+
+def table_only(out: Path | None, scenarios: list[Scenario]) -> int:
+    """sweep.md / sweep.csv again from out/trials.jsonl (e.g. after an interrupted sweep)."""
+    log = out / "trials.jsonl" if out else None
+    if log is None or not log.is_file():
+        print(f"flip_sweep: --table-only needs --out DIR with a trials.jsonl (got {out})", file=sys.stderr)
+        return 2
+    records = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    present = {r["scenario"] for r in records}
+    order = [sc for sc in scenarios if sc.name in present]
+    order += [Scenario.parse(name) for name in sorted(present - {sc.name for sc in order})]
+    seeds = sorted({r["seed"] for r in records})
+    rows = summarise(records, order)
+    write_csv(rows, out / "sweep.csv")
+    text = markdown(rows, seeds, sim_params=next((r["sim_params"] for r in records if r.get("sim_params")), None))
+    (out / "sweep.md").write_text(text)
+    print(text)
+    return 0
 
 
 def main(argv=None) -> int:
@@ -333,6 +369,8 @@ def main(argv=None) -> int:
     if args.domain_base is not None and not 0 <= args.domain_base <= 101 - args.jobs:
         print(f"flip_sweep: --domain-base must be in [0, {101 - args.jobs}] for {args.jobs} job(s)", file=sys.stderr)
         return 2
+    if args.table_only:
+        return table_only(Path(args.out) if args.out else None, scenarios)
     out = Path(args.out) if args.out else Path("trials") / time.strftime("sweep_%Y%m%d_%H%M%S")
     total = len(scenarios) * len(seeds)
     print(f"flip_sweep: {len(scenarios)} scenario(s) x {len(seeds)} seed(s) = {total} trials, "
@@ -340,14 +378,14 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     try:
         records = run_sweep(scenarios, seeds, out, args.jobs, args.domain_base, args.keep_bags, args.sim_timeout,
-                            Progress(total))
+                            Progress(total), str(Path(args.sim_params).resolve()) if args.sim_params else None)
     except (FileExistsError, RuntimeError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)
         return 2
     wall = time.monotonic() - t0
     rows = summarise(records, scenarios)
     write_csv(rows, out / "sweep.csv")
-    text = markdown(rows, seeds, wall, args.jobs)
+    text = markdown(rows, seeds, wall, args.jobs, args.sim_params)
     (out / "sweep.md").write_text(text)
     print(text)
     print(f"wrote {out / 'sweep.md'}, {out / 'sweep.csv'}, {out / 'trials.jsonl'}", file=sys.stderr)
