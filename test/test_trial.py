@@ -54,7 +54,8 @@ def test_every_commanded_torque_within_motor_limits_at_that_speed(linoleum_trial
         assert js is not None, "every torque command answers a joint state sample"
         tau = np.asarray(cmd.motor_torque)
         assert np.all(np.isfinite(tau))
-        v = battery[v_times[max(0, np.searchsorted(v_times, stamp, side="right") - 1)]].voltage
+        # the voltage the controller had: the newest battery message before this sample
+        v = battery[v_times[max(0, np.searchsorted(v_times, stamp, side="left") - 1)]].voltage
         lo, hi = motor_torque_limits(robot, np.asarray(js.velocity), v)
         assert np.all(tau >= lo - 1e-9) and np.all(tau <= hi + 1e-9), (stamp, tau, lo, hi)
         checked += 1

@@ -10,7 +10,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import BatteryState, JointState
 
 from rhex_flip.control.duty_map import DutyMapper
-from rhex_flip.nodes.base import Diagnostics, declare, declare_robot, main_for
+from rclpy.clock import Clock, ClockType
+
+from rhex_flip.nodes.base import Diagnostics, declare, declare_robot, declare_sync_timeout, main_for
+from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
+from rhex_flip.nodes.stamp_sync import StampedHistory, StampSync
 from rhex_flip_msgs.msg import HipTorque, MotorDuty
 
 
@@ -24,31 +28,40 @@ class DutyMapperNode(Node):
         self.mapper = DutyMapper(robot, command_timeout=timeout, state_timeout=timeout)
         self.diag = Diagnostics(self, "duty mapping")
         self.pub = self.create_publisher(MotorDuty, "motor/duty", 10)
-        self.create_subscription(HipTorque, "rhex/hip_torque", self.on_torque, 10)
+        # Each command is mapped with the hip speeds of the sample it answers (same stamp).
+        self.sync = StampSync("torque", ["joints"], self.on_command, declare_sync_timeout(self))
+        self.battery = StampedHistory()
+        self.create_subscription(HipTorque, "rhex/hip_torque",
+                                 lambda m: self.sync.put("torque", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_subscription(JointState, "joint_states", self.on_joint_state, 10)
         self.create_subscription(BatteryState, "battery", self.on_battery, 10)
+        self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(timeout / 2.0, self.on_watchdog)
-        self._last_stamp = None
         self._zeroed = False
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def on_torque(self, msg: HipTorque):
-        if not self.mapper.set_torque(msg.motor_torque, self.now()):
+    def on_command(self, msgs, exact):
+        cmd, joints = msgs["torque"], msgs["joints"]
+        now = self.now()
+        if joints is not None and not self.mapper.set_hip_speeds(joints.velocity, now):
+            self.diag.error(self.mapper.status.last_error, "rejected_joint_state")
+        bat = self.battery.latest_before(stamp_ns(cmd.header.stamp))
+        if bat is not None and not self.mapper.set_battery(bat[1], now):
+            self.diag.error(self.mapper.status.last_error, "rejected_battery")
+        if not self.mapper.set_torque(cmd.motor_torque, now):
             self.diag.error(self.mapper.status.last_error, "rejected_torque")
-        self.publish(msg.header.stamp)
+        self.publish(cmd.header.stamp)
 
     def on_joint_state(self, msg: JointState):
-        if not self.mapper.set_hip_speeds(msg.velocity, self.now()):
-            self.diag.error(self.mapper.status.last_error, "rejected_joint_state")
-        self._last_stamp = msg.header.stamp
+        self.sync.put("joints", stamp_ns(msg.header.stamp), msg, wall_ns())
+        # Commands stopped: answer every sample with zero duty (the watchdog).
         if not self.mapper.command_fresh(self.now()):
             self.publish(msg.header.stamp)
 
     def on_battery(self, msg: BatteryState):
-        if not self.mapper.set_battery(msg.voltage, self.now()):
-            self.diag.error(self.mapper.status.last_error, "rejected_battery")
+        self.battery.put(stamp_ns(msg.header.stamp), msg.voltage)
 
     def on_watchdog(self):
         if not self.mapper.command_fresh(self.now()) and not self._zeroed:

@@ -130,6 +130,7 @@ class RhexSimNode(Node):
             self.advance()
 
     def on_start(self, req, res):
+        self.pause_at = 0.0  # a pause not reached yet is cancelled too
         if not self.running:
             self.running = True
             if self.mode == "realtime":

@@ -71,3 +71,25 @@ class StampSync:
         if not exact:
             self.inexact += 1
         self.on_ready(out, exact)
+
+
+class StampedHistory:
+    """The last few values of a slow input (e.g. battery), looked up by stamp.
+
+    latest_before(k) is the newest value stamped strictly before sample k: in
+    lockstep it has surely arrived, so the choice does not depend on delivery
+    order; on the robot it is at most one battery period old.
+    """
+
+    def __init__(self, depth: int = 8):
+        self._items: deque = deque(maxlen=depth)
+
+    def put(self, stamp_ns: int, value) -> None:
+        self._items.append((stamp_ns, value))
+
+    def latest_before(self, stamp_ns: int):
+        """(stamp, value) newest before stamp_ns, else the newest of all, else None."""
+        for s, v in reversed(self._items):
+            if s < stamp_ns:
+                return s, v
+        return self._items[-1] if self._items else None

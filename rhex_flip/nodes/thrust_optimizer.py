@@ -22,7 +22,7 @@ from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
 from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, StartupError, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
-from rhex_flip.nodes.stamp_sync import StampSync
+from rhex_flip.nodes.stamp_sync import StampedHistory, StampSync
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque, ToeContact
 
@@ -89,7 +89,7 @@ class ThrustOptimizerNode(Node):
         self.create_subscription(JointState, "joint_states", lambda m: put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_subscription(BatteryState, "battery", self.on_battery, 10)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.battery = (math.nan, -math.inf)
+        self.battery = StampedHistory()
         self.last = None           # the latest Measurement
         self.rest_since = None
         self.rate_lp = 0.0
@@ -111,7 +111,7 @@ class ThrustOptimizerNode(Node):
 
     def on_battery(self, msg: BatteryState):
         if math.isfinite(msg.voltage) and 0.0 < msg.voltage < 100.0:
-            self.battery = (float(msg.voltage), self.now())
+            self.battery.put(stamp_ns(msg.header.stamp), float(msg.voltage))
         else:
             self.diag.error(f"battery voltage {msg.voltage} rejected", "rejected_battery")
 
@@ -124,7 +124,8 @@ class ThrustOptimizerNode(Node):
             self.diag.error("joint state is not six hips", "rejected_joint_state")
             return None
         t = stamp_ns(c.header.stamp) * 1e-9
-        v, v_t = self.battery
+        bat = self.battery.latest_before(stamp_ns(c.header.stamp))
+        v, v_t = (bat[1], bat[0] * 1e-9) if bat else (math.nan, -math.inf)
         m = Measurement(t=t, pitch=att.pitch, pitch_rate=att.pitch_rate, pitch_acceleration=att.pitch_acceleration,
                         hip_angle=np.asarray(js.position, float), hip_speed=np.asarray(js.velocity, float),
                         battery_voltage=v, in_contact=np.asarray(c.in_contact, bool), rear_toe_stuck=c.rear_toe_stuck)
@@ -135,7 +136,7 @@ class ThrustOptimizerNode(Node):
         now = self.now()
         stale = [n for n, ts in (("attitude", stamp_ns(att.header.stamp) * 1e-9), ("joint_states", stamp_ns(js.header.stamp) * 1e-9))
                  if now - ts > self.input_timeout]
-        if now - v_t > 1.0:
+        if t - v_t > 1.0:
             stale.append("battery")
         if stale:
             self.diag.error(f"stale input(s) {', '.join(stale)}: zero torque", "rejected_stale")

@@ -40,7 +40,10 @@ def graph_parameters(surface: str = "linoleum", controller: str = "model_based",
     # Lockstep: every input of a sample will come, so wait for it (determinism).
     common = {"use_sim_time": lockstep, "input_sync_timeout": 1.0 if lockstep else 0.005}
     doc = {name: {"ros__parameters": dict(common)} for name in NODES}
-    doc["rhex_sim"]["ros__parameters"].update(seed=seed, clock_mode=clock_mode, autostart=False)
+    # Lockstep never steps without the answer while the graph is alive (a loaded
+    # machine must not change the outcome); 2 s bounds the wait when a node died.
+    doc["rhex_sim"]["ros__parameters"].update(seed=seed, clock_mode=clock_mode, autostart=False,
+                                              lockstep_answer_timeout=2.0)
     if sim_params_file:
         doc["rhex_sim"]["ros__parameters"]["sim_params_file"] = str(sim_params_file)
     doc["thrust_optimizer"]["ros__parameters"]["controller"] = controller

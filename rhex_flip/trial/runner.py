@@ -30,7 +30,7 @@ from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, parameter_files, ros_args
 from rhex_flip.trial.recorder import BagRecorder
 from rhex_flip_msgs.action import SelfRight
-from rhex_flip_msgs.msg import Attitude, BodyState, FlipState
+from rhex_flip_msgs.msg import Attitude, BodyState, FlipState, HipTorque
 from std_srvs.srv import Trigger
 
 
@@ -94,6 +94,9 @@ class _Client(Node):
         self.create_subscription(BodyState, "rhex/ground_truth", self.on_truth, 100)
         self.create_subscription(Attitude, "rhex/attitude", self.on_attitude, 100)
         self.create_subscription(FlipState, "rhex/flip_state", self.on_state, 100)
+        self.t_answered = -math.inf  # stamp of the newest sample the optimizer has answered
+        self.create_subscription(HipTorque, "rhex/hip_torque",
+                                 lambda m: setattr(self, "t_answered", stamp_ns(m.header.stamp) * 1e-9), 100)
 
     def on_truth(self, m: BodyState):
         ns = stamp_ns(m.header.stamp)
@@ -278,9 +281,10 @@ def _drive(client: _Client, executor, opts: TrialOptions, procs, t_wall: float, 
             if not opts.realtime:
                 raise TrialError(f"the self_right goal was refused at t = {client.t:.3f} s (robot not at rest?)")
             goal_future, next_try = None, client.t + 0.05
-        # Lockstep: the simulator pauses at rest_before_goal (graph parameter pause_at), so
-        # the goal meets the same sample in every run.
-        ready = client.t >= opts.rest_before_goal - 1e-6 and (next_try is None or client.t >= next_try)
+        # Lockstep: the simulator pauses at rest_before_goal (graph parameter pause_at) and
+        # the goal goes once the optimizer has answered that sample: the same sample in every run.
+        t_seen = client.t if opts.realtime else client.t_answered
+        ready = t_seen >= opts.rest_before_goal - 1e-6 and (next_try is None or client.t >= next_try)
         if ready and client.action.server_is_ready():
             if next_try is not None and client.t > opts.rest_before_goal + 5.0:
                 raise TrialError("the self_right goal was refused for 5 s of sim time (robot not at rest?)")
