@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState, Imu, JointState
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from rhex_flip.model.params import ParameterError, config_dir, read_ros_parameters
@@ -67,6 +68,10 @@ class RhexSimNode(Node):
         timeout = declare(self, "watchdog_timeout", 0.02, "[s] a duty older than this acts as zero", 0.001, 1.0)
         self.answer_timeout = declare(self, "lockstep_answer_timeout", 0.2,
                                       "[s] wall time to wait for an answer before stepping without one", 0.001, 10.0)
+        self.follower_window = declare(self, "follower_window", 0.0,
+                                       "[s] lockstep: stay at most this far ahead of the newest stamp on "
+                                       "rhex_sim/follower (a recorder that must miss nothing); 0: no follower",
+                                       0.0, 10.0)
         self.battery_period = declare(self, "battery_period", 0.02, "[s] battery state publication period", 0.002, 10.0)
         self.frame = declare(self, "world_frame", "odom", "frame of the ground truth")
         self.pause_at = declare(self, "pause_at", 0.0,
@@ -93,9 +98,13 @@ class RhexSimNode(Node):
         self.pub_truth = self.create_publisher(BodyState, "rhex/ground_truth", qos)
         self.create_subscription(MotorDuty, "motor/duty", self.on_duty, qos)
         self.create_service(ResetSim, "rhex_sim/reset", self.on_reset)
+        self._follower_t = -math.inf
+        if self.follower_window > 0.0:
+            self.create_subscription(Header, "rhex_sim/follower", self.on_follower, qos)
         self.create_service(Trigger, "rhex_sim/start", self.on_start)
         self._t0_ns = self.get_clock().now().nanoseconds if self.mode == "realtime" else 0
         self._answered = True
+        self._held = False
         self._ever_answered = False
         self._last_battery = -math.inf
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -130,20 +139,30 @@ class RhexSimNode(Node):
             self.advance()
 
     def on_start(self, req, res):
-        self.pause_at = 0.0  # a pause not reached yet is cancelled too
+        if self.running:
+            self.pause_at = 0.0  # a resume that overtook the pause: cancel the pause
         if not self.running:
             self.running = True
             if self.mode == "realtime":
                 self._t0_ns = self.get_clock().now().nanoseconds
-            elif self._answered:  # paused after the answer to the last sample: step on
+            elif self._answered and self._published_wall:  # paused after an answer: step on
                 self.advance()
             else:
                 self.publish_sample()
         res.success, res.message = True, "running"
         return res
 
+    def on_follower(self, msg: Header):
+        self._follower_t = (stamp_ns(msg.stamp) - self._t0_ns) * 1e-9
+        if self._held and not self.follower_behind():
+            self._held = False
+            self.advance()
+
+    def follower_behind(self) -> bool:
+        return self.follower_window > 0.0 and self.sim.time - self._follower_t > self.follower_window
+
     def on_lockstep_timeout(self):
-        if not self.running:
+        if not self.running or self._held:
             return
         waited = (self._wall.now().nanoseconds - self._published_wall) * 1e-9
         if self._answered or waited < self.answer_timeout:
@@ -163,6 +182,9 @@ class RhexSimNode(Node):
         if self.mode == "lockstep" and self.pause_at > 0.0 and self.sim.time >= self.pause_at - 1e-9:
             self.pause_at = 0.0
             self.running = False
+            return
+        if self.mode == "lockstep" and self.follower_behind():
+            self._held = True  # on_follower steps on when the follower catches up
             return
         duty = self.latch.for_next_step(self.now_s())
         self.sim.step(duty)

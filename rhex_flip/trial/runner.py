@@ -31,6 +31,7 @@ from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, param
 from rhex_flip.trial.recorder import BagRecorder
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, BodyState, FlipState, HipTorque
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 
@@ -84,6 +85,7 @@ class _Client(Node):
         self.progress = progress
         self.action = ActionClient(self, SelfRight, "self_right")
         self.start = self.create_client(Trigger, "rhex_sim/start")
+        self.follower = self.create_publisher(Header, "rhex_sim/follower", 10)
         self.truth: dict[int, tuple] = {}
         self.attitude: dict[int, float] = {}
         self.phase = Phase.IDLE
@@ -100,6 +102,8 @@ class _Client(Node):
 
     def on_truth(self, m: BodyState):
         ns = stamp_ns(m.header.stamp)
+        if len(self.truth) % 5 == 0:  # pace the lockstep simulator to what this process has recorded
+            self.follower.publish(m.header)
         self.t = ns * 1e-9
         self.truth[ns] = m.pitch
         self.peak_energy = max(self.peak_energy, m.energy)
@@ -134,7 +138,8 @@ def _with_pause(opts: TrialOptions) -> dict:
     """Node overrides plus, in lockstep, the simulator's pause at the goal time."""
     out = {k: dict(v) for k, v in opts.overrides.items()}
     if not opts.realtime:
-        out.setdefault("rhex_sim", {})["pause_at"] = opts.rest_before_goal
+        # pause for the goal; never run more than 0.1 s of sim time ahead of the recorder
+        out.setdefault("rhex_sim", {}).update(pause_at=opts.rest_before_goal, follower_window=0.1)
     return out
 
 
