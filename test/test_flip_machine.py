@@ -151,6 +151,30 @@ def test_flipped_past_tip_over():
     assert fm.tip_over_pitch == pytest.approx(math.pi / 2 - math.atan2(R.h, R.d))
 
 
+def test_after_flip_push_coast_then_land():
+    """Past FLIPPED: toes still down keep thrusting, legs in flight coast (no braking of the whirling
+    legs) until the pitch is land_margin past the tail end face's far corner; then the standing pose."""
+    fm = started()
+    _, t = to_thrust(fm)
+    p = fm.tip_over_pitch + fm.cfg.flip_margin + 0.01
+    spin = np.full(6, -30.0)
+    m = meas(t + 0.002, p, 3.0, contact=(True, False, False))
+    m.hip_speed = spin
+    out = fm.step(m)
+    assert fm.phase == Phase.FLIPPED
+    tq = out.motor_torque
+    assert np.all(tq[:2] < 0.0) and np.all(tq[2:] == 0.0)           # rear toes push, the others coast
+    assert fm.land_pitch == pytest.approx(math.pi - fm.tip_over_pitch + fm.cfg.land_margin)
+    m = meas(t + 0.004, fm.land_pitch - 0.01, 2.0, contact=(False, False, False))
+    m.hip_speed = spin
+    assert np.all(fm.step(m).motor_torque == 0.0)
+    m = meas(t + 0.006, fm.land_pitch + 0.01, 2.0, phi=np.full(6, 0.5), contact=(False, False, False))
+    out = fm.step(m)
+    assert np.all(out.motor_torque < 0.0)                           # PD toward stand_phi = 0
+    m = meas(t + 0.008, -3.1, 0.0, phi=np.full(6, 0.5), contact=(False, False, False))  # pitch wrapped
+    assert np.all(fm.step(m).motor_torque < 0.0)
+
+
 @pytest.mark.parametrize("bad", ["nan_policy", "failed_policy", "nan_voltage", "nan_speed", "nan_pitch"])
 def test_never_non_finite_torque(bad):
     pol = FakePolicy(torque=(math.nan, -1.0, math.inf)) if bad == "nan_policy" else FakePolicy(ok=bad != "failed_policy")

@@ -60,11 +60,13 @@ def summary(surface, controller="model_based"):
     return logs, [lg.success for lg in logs], [lg.thrusts for lg in logs], [lg.max_pitch for lg in logs]
 
 
-@pytest.mark.parametrize("surface", ["linoleum", "carpet", "asphalt", "packed_dirt"])
-def test_flips_in_one_thrust(surface):
-    """Paper Sec. V-D and Table IV: 100 % success in a single thrust."""
-    _, ok, n, maxp = summary(surface)
-    assert all(ok), f"{surface}: success {ok}, max pitch {np.round(maxp, 2)}"
+@pytest.mark.parametrize("surface", ["linoleum", "carpet", "asphalt", "packed_dirt", "thin_grass"])
+def test_flips_in_one_thrust_and_lands_upright(surface):
+    """Paper Sec. V-D and Table IV: 100 % success in a single thrust (thin grass: 90 %). Success as in
+    the ROS trial: FLIPPED reported and, 1.5 s later, the robot on its belly (|alpha| > pi - 0.5)."""
+    logs, ok, n, maxp = summary(surface)
+    assert all(lg.flipped for lg in logs), f"{surface}: FLIPPED {[lg.flipped for lg in logs]}"
+    assert all(ok), f"{surface}: upright {ok}, end pitch {np.round([lg.end_pitch for lg in logs], 2)}"
     assert n == [1] * len(SEEDS)
 
 

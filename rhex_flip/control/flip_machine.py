@@ -113,6 +113,14 @@ class FlipConfig:
     #   the ground are swung toes-down (negative tau; the reaction on the body is nose-up) to meet it.
     flip_margin: float = 0.05        # [rad] past the tail-corner tip-over pitch -> FLIPPED
     stand_phi: float = 0.0           # [rad] hip angle of the landing/standing pose after the flip
+    land_margin: float = 0.4         # [rad] FLIPPED is past the tip-over about the tail's ground corner,
+    #   but the body then rolls onto its 10 cm tail end face and must still tip over that face's far
+    #   corner (at pi - tip_over_pitch) to fall onto its belly. Until the pitch is this far past that
+    #   second tip-over the legs coast (no torque): braking the legs, still whirling at ~30 rad/s from
+    #   the thrust, hands their angular momentum (~0.35 N m s, ~0.5 rad/s of body pitch rate) to the
+    #   body nose-down and rocks it back onto its back.
+    push_after_flip: bool = True     # past FLIPPED, toes still down keep thrusting until land_pitch
+    land_gain: float = 0.5           # [-] share of kp, kd for the landing PD to the standing pose
     rest_rate: float = 0.05          # [rad/s] |pitch rate| below this counts as at rest
     min_apex_gain: float = 0.005     # [rad] an apex no higher than the last one + this ends the attempt
     abort_pitch: float = -0.35       # [rad] nose-down beyond this aborts
@@ -143,6 +151,7 @@ class _Attempt:
     message: str = ""
     pose_i: np.ndarray = field(default_factory=lambda: np.zeros(3))
     touched: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=bool))  # legs down in this fallback
+    landing: bool = False             # after FLIPPED: past the tail end face, legs to the standing pose
 
 
 class FlipMachine:
@@ -155,6 +164,8 @@ class FlipMachine:
         self.a = _Attempt()
         # Tail-corner tip-over: the COM passes over the corner (-d, -h).
         self.tip_over_pitch = math.pi / 2 - math.atan2(robot.h, robot.d)
+        # Standing on the tail end face, the COM passes over its far corner (-d, +h) here.
+        self.land_pitch = math.pi - self.tip_over_pitch + config.land_margin
         # Start pose: toes touch the ground with the body flat (sin gamma = h / l).
         self.touch_gamma = math.asin(min(robot.h / robot.l, 1.0))
         # Fixed pre-impact pose (Sec. IV-C): front leg vertical when its toe meets the ground.
@@ -209,9 +220,27 @@ class FlipMachine:
         return np.zeros(6), None
 
     def _on_flipped(self, m):
-        # Over the tail corner, the robot falls onto its other face: legs to the
-        # standing pose (straight down from the belly, now facing the ground) to land on.
-        return self._pd(m, np.full(6, self.cfg.stand_phi)), None
+        # Over the tail corner the robot rolls onto its tail end face, then (past the
+        # face's far corner, pi - tip_over_pitch) falls onto its belly. Legs coast
+        # until then; then to the standing pose (straight down from the belly, now
+        # facing the ground) to land on. The pitch wraps to -pi on landing: |pitch|.
+        a = self.a
+        if not a.landing:
+            a.landing = abs(m.pitch) >= self.land_pitch or m.pitch < -math.pi / 2
+        if not a.landing:
+            # Keep pushing with the toes still on the ground (the rear toes stuck
+            # under the hips: released, the hip is a free pin and the body stalls
+            # on it); the legs in flight coast.
+            active = np.asarray(m.in_contact, dtype=bool)
+            if not active.any() or not self.cfg.push_after_flip:
+                return np.zeros(6), None
+            cmd = self.policy.thrust(m, active, Phase.FLIPPED)
+            if cmd.ok and np.all(np.isfinite(cmd.pair_torque)):
+                pair = np.where(active, cmd.pair_torque / 2.0, 0.0)
+            else:
+                pair = np.where(active, -self.cfg.reach_torque, 0.0)
+            return np.repeat(pair, 2), cmd
+        return self._pd(m, np.full(6, self.cfg.stand_phi), gain=self.cfg.land_gain), None
 
     def _on_aborted(self, m):
         # Safe pose: hold the legs where they are, gently (no thrust).

@@ -17,7 +17,7 @@ from rhex_flip.control.attitude import AttitudeEstimator
 from rhex_flip.control.duty_map import DutyMapper
 from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
 from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
-from rhex_flip.control.open_loop import OpenLoopSweep
+from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
 from rhex_flip.control.stiction import StictionDetector
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import RobotParams, SurfaceParams
@@ -26,6 +26,7 @@ from .sim_params import SimParams
 from .simulator import Simulator
 
 GRAVITY = 9.81
+UPRIGHT_TOLERANCE = 0.5   # [rad] the ROS trial's upright check: |alpha| > pi - this at the end
 
 
 @dataclass
@@ -33,7 +34,10 @@ class TrialLog:
     """Per-cycle arrays of one closed-loop run and its outcome."""
 
     columns: dict = field(default_factory=dict)
-    success: bool = False
+    success: bool = False     # the machine reported FLIPPED and the robot ends upright (the ROS trial's verdict)
+    flipped: bool = False     # the machine reported FLIPPED
+    upright: bool = False     # ground truth at the end: |alpha| > pi - UPRIGHT_TOLERANCE (on its belly)
+    end_pitch: float = math.nan  # [rad] ground-truth alpha at the end of the run
     thrusts: int = 0
     max_pitch: float = 0.0
     flip_time: float = math.nan
@@ -64,14 +68,20 @@ def body_energy(robot: RobotParams, truth, z_rest: float) -> float:
 
 def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, controller: str = "model_based",
              seed: int = 1, t_max: float = 8.0, rest_time: float = 0.5, flip_config: FlipConfig = FlipConfig(),
-             max_thrusts: int | None = None, settle_after_flip: float = 0.5,
-             tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN) -> TrialLog:
-    """One simulated self-righting attempt from rest upside down; returns the log."""
+             max_thrusts: int | None = None, settle_after_flip: float = 1.5,
+             tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN,
+             sweep_config: SweepConfig | None = None) -> TrialLog:
+    """One simulated self-righting attempt from rest upside down; returns the log.
+
+    The run ends settle_after_flip after the machine finishes (FLIPPED or
+    ABORTED), even past t_max, so that the landing is seen: success needs the
+    robot upright (on its belly) at the end, as in the ROS trial.
+    """
     sim = Simulator(robot, sim_params, surface, seed=seed)
     dt = sim_params.control_period
     est = AttitudeEstimator()
     det = StictionDetector(robot, surface)
-    policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin) if controller == "model_based" else OpenLoopSweep()
+    policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin) if controller == "model_based" else OpenLoopSweep(sweep_config or SweepConfig())
     machine = FlipMachine(robot, surface, policy, flip_config)
     mapper = DutyMapper(robot)
     log = TrialLog()
@@ -79,6 +89,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     z_rest = float(sim.sample().truth.position[2])
     started = False
     t_end = t_max
+    finished = False
     while True:
         s = sim.sample()
         e = est.update(s.gyro, s.accel, dt, kinematic_pitch(robot, s.hip_angle))
@@ -106,14 +117,18 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
                 predicted_acc=(th.predicted_pitch_acceleration if th is not None else math.nan),
                 predicted_tail_force=(th.predicted_tail_normal_force if th is not None else math.nan),
                 contact_model=(th.contact_model if th is not None else 0))
-        if started and machine.done and s.t < t_end - settle_after_flip and machine.phase != Phase.IDLE:
-            t_end = min(t_end, s.t + settle_after_flip)
-            if machine.phase == Phase.FLIPPED and math.isnan(log.flip_time):
+        if started and not finished and machine.done and machine.phase != Phase.IDLE:
+            finished = True
+            t_end = s.t + settle_after_flip
+            if machine.phase == Phase.FLIPPED:
                 log.flip_time = s.t - rest_time
         if s.t >= t_end:
             break
         sim.step(applied)      # the duty computed from the previous sample acts now
         applied = duty
-    log.success = machine.phase == Phase.FLIPPED
+    log.flipped = machine.phase == Phase.FLIPPED
+    log.end_pitch = float(s.truth.alpha)
+    log.upright = abs(log.end_pitch) > math.pi - UPRIGHT_TOLERANCE
+    log.success = log.flipped and log.upright
     log.thrusts, log.max_pitch, log.message = machine.a.thrusts, machine.a.max_pitch, machine.a.message
     return log
