@@ -1,0 +1,61 @@
+"""The self_right action on the in-process graph: refusals, a second goal, cancel."""
+import numpy as np
+import rclpy
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
+from std_srvs.srv import Trigger
+
+from rhex_flip.trial.graph import InProcessGraph
+from rhex_flip_msgs.action import SelfRight
+from rhex_flip_msgs.msg import FlipState, HipTorque
+
+
+def wait(graph, future, timeout=60.0):
+    import time
+    t0 = time.monotonic()
+    while not future.done() and time.monotonic() - t0 < timeout:
+        graph.spin_once(0.01)
+    assert future.done()
+    return future.result()
+
+
+def test_goal_refusal_second_goal_and_cancel_mid_thrust():
+    with InProcessGraph(surface="linoleum") as g:
+        node = rclpy.create_node("action_test", context=g.context)
+        g.add_node(node)
+        torques, states = [], []
+        node.create_subscription(HipTorque, "rhex/hip_torque", torques.append, 100)
+        node.create_subscription(FlipState, "rhex/flip_state", states.append, 100)
+        client = ActionClient(node, SelfRight, "self_right")
+        start = node.create_client(Trigger, "rhex_sim/start")
+        while not (start.service_is_ready() and client.server_is_ready()):
+            g.spin_once(0.05)
+        wait(g, start.call_async(Trigger.Request()))
+        while not states:
+            g.spin_once(0.01)
+        # Just started: not yet at rest for 0.2 s -> refused.
+        assert not wait(g, client.send_goal_async(SelfRight.Goal())).accepted
+        while states[-1].header.stamp.sec < 1:
+            g.spin_once(0.01)
+        assert not wait(g, client.send_goal_async(SelfRight.Goal(controller="rocket"))).accepted
+        handle = wait(g, client.send_goal_async(SelfRight.Goal()))
+        assert handle.accepted
+        assert not wait(g, client.send_goal_async(SelfRight.Goal())).accepted  # a flip is running
+        while states[-1].phase != FlipState.THRUST_I:
+            g.spin_once(0.01)
+        n_before = len(torques)
+        cancel = wait(g, handle.cancel_goal_async())
+        assert len(cancel.goals_canceling) == 1
+        result = wait(g, handle.get_result_async())
+        assert result.status == GoalStatus.STATUS_CANCELED
+        assert result.result.message == "canceled" and not result.result.success
+        for _ in range(100):
+            g.spin_once(0.01)
+        after = [t for t in torques[n_before:] if t.header.stamp.sec * 1e9 + t.header.stamp.nanosec
+                 > result.result.duration * 1e9 + 1.0e9 + 0.01e9]
+        assert after, "the optimizer keeps commanding after the cancel"
+        tau = np.array([t.motor_torque for t in after])
+        assert np.all(np.isfinite(tau))
+        assert all(t.status != "optimal" for t in after)  # no thrust after the cancel
+        assert states[-1].phase in (FlipState.IDLE, FlipState.ABORTED)
+        node.destroy_node()

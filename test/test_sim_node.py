@@ -1,0 +1,134 @@
+"""rhex_sim as a node: publishes every topic at 500 Hz in both clock modes and answers duty."""
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import BatteryState, Imu, JointState
+
+from rhex_flip.model.motor import torque_from_duty
+from rhex_flip.model.params import load_robot
+from rhex_flip.nodes.base import make_executor
+from rhex_flip.nodes.rhex_sim import RhexSimNode
+from rhex_flip_msgs.msg import BodyState, MotorDuty
+from ros_helpers import RosContext, spin_until
+
+
+class Probe:
+    """Counts the sim's topics and answers each sample with a chosen duty (lockstep)."""
+
+    def __init__(self, node, answer=None):
+        self.node, self.answer = node, answer
+        self.msgs = {"imu": [], "joints": [], "battery": [], "truth": []}
+        node.create_subscription(Imu, "imu/data_raw", lambda m: self.msgs["imu"].append(m), 100)
+        node.create_subscription(JointState, "joint_states", self.on_joints, 100)
+        node.create_subscription(BatteryState, "battery", lambda m: self.msgs["battery"].append(m), 100)
+        node.create_subscription(BodyState, "rhex/ground_truth", lambda m: self.msgs["truth"].append(m), 100)
+        self.pub = node.create_publisher(MotorDuty, "motor/duty", 10)
+
+    def on_joints(self, m):
+        self.msgs["joints"].append(m)
+        if self.answer is not None:
+            duty = MotorDuty(duty=self.answer(m))
+            duty.header.stamp = m.header.stamp
+            self.pub.publish(duty)
+
+
+def run_sim(mode, answer, duration, **params):
+    with RosContext() as ctx:
+        overrides = [Parameter("clock_mode", value=mode)] + [Parameter(k, value=v) for k, v in params.items()]
+        sim = RhexSimNode(context=ctx, parameter_overrides=overrides)
+        probe_node = rclpy.create_node("probe", context=ctx)
+        probe = Probe(probe_node, answer)
+        ex = make_executor(ctx)
+        ex.add_node(sim)
+        ex.add_node(probe_node)
+        t0 = time.monotonic()
+        spin_until(ex, lambda: time.monotonic() - t0 > duration, timeout=duration + 1)
+        counters = dict(sim.diag.counters)
+        sim.destroy_node()
+        probe_node.destroy_node()
+    return probe.msgs, counters
+
+
+def stamps(msgs):
+    return np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs])
+
+
+def test_lockstep_steps_once_per_answer_at_500_hz_of_sim_time():
+    msgs, _ = run_sim("lockstep", lambda m: [0.0] * 6, 3.0)
+    t = stamps(msgs["joints"])
+    assert len(t) > 200
+    np.testing.assert_allclose(np.diff(t), 0.002, atol=1e-9)  # one sample per answer, 2 ms of sim time each
+    for key in ("imu", "truth"):  # every sample publishes all topics with the same stamp
+        other = stamps(msgs[key])
+        assert abs(len(other) - len(t)) <= 2 and np.isin(other[1:-1], t).all()
+    assert 0 < len(msgs["battery"]) <= len(t) // 10 + 1
+
+
+def test_lockstep_answer_drives_the_motors_one_period_later():
+    duty = np.array([0.3, 0.3, 0.3, 0.3, 0.3, 0.3])
+    msgs, _ = run_sim("lockstep", lambda m: duty if m.header.stamp.nanosec >= 10_000_000 or m.header.stamp.sec else [0.0] * 6, 2.0)
+    effort = {round(s, 4): np.asarray(m.effort) for s, m in zip(stamps(msgs["joints"]), msgs["joints"])}
+    assert np.allclose(effort[0.01], 0.0, atol=0.05)   # the answer to the 10 ms sample acts from 12 ms
+    assert np.all(effort[0.014] > 1.0)                   # positive duty: positive hip torque (eq. 14)
+
+
+def test_realtime_publishes_every_topic_at_500_hz():
+    msgs, _ = run_sim("realtime", lambda m: [0.0] * 6, 3.0)
+    for key in ("imu", "joints", "truth"):
+        t = stamps(msgs[key])
+        t = t[t > t[0] + 0.5]  # after start-up
+        rate = (len(t) - 1) / (t[-1] - t[0])
+        assert rate == pytest.approx(500.0, rel=0.1), (key, rate)  # wall-clock timer: allow a loaded machine
+
+
+def test_watchdog_zeroes_a_duty_older_than_20_ms():
+    """Realtime: one burst of duty commands, then silence: the torque stops within 20 ms + a period."""
+    state = {"n": 0}
+
+    def answer(m):
+        state["n"] += 1
+        return [0.5] * 6 if 100 < state["n"] <= 150 else None
+
+    with RosContext() as ctx:
+        sim = RhexSimNode(context=ctx, parameter_overrides=[Parameter("clock_mode", value="realtime")])
+        node = rclpy.create_node("probe", context=ctx)
+        pub = node.create_publisher(MotorDuty, "motor/duty", 10)
+        efforts = []
+
+        robot = load_robot()
+
+        def on_joints(m):
+            # torque beyond what zero duty gives at this speed (zero duty brakes through back-EMF)
+            excess = np.asarray(m.effort) - torque_from_duty(robot, 0.0, np.asarray(m.velocity), 23.5)
+            efforts.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, np.abs(excess).max()))
+            d = answer(m)
+            if d is not None:
+                pub.publish(MotorDuty(duty=d))
+        node.create_subscription(JointState, "joint_states", on_joints, 100)
+        ex = make_executor(ctx)
+        ex.add_node(sim)
+        ex.add_node(node)
+        assert spin_until(ex, lambda: state["n"] > 400, timeout=10)
+        trips = sim.latch.watchdog_trips
+        sim.destroy_node()
+        node.destroy_node()
+    t = np.array([e[0] for e in efforts])
+    tau = np.array([e[1] for e in efforts])
+    driven = t[tau > 1.0]
+    assert driven.size > 10
+    last_cmd = t[150]  # the last duty answered the 150th sample
+    after = tau[t > last_cmd + 0.020 + 0.004]
+    assert after.size > 50 and after.max() < 0.1, after.max()  # only the zero-duty (braking) torque acts
+    assert trips >= 1
+
+
+def test_bad_duty_is_rejected_per_motor_and_counted():
+    bad = [np.nan, 2.0, -np.inf, 0.0, 0.0, 0.0]
+    msgs, counters = run_sim("lockstep", lambda m: bad, 1.5)
+    efforts = np.array([m.effort for m in msgs["joints"][5:]])
+    assert np.all(np.isfinite(efforts))
+    assert np.allclose(efforts[:, :3], 0.0, atol=1e-9)  # rejected motors: zero torque, never integrated
+    assert counters.get("rejected_motor_commands", 0) >= 3 * (len(msgs["joints"]) - 5)
