@@ -94,9 +94,13 @@ def test_linoleum_scaled_pumps_energy():
 
 
 def test_open_loop_never_flips_on_linoleum():
-    """Paper Sec. V-F: the first-generation controller never flips RHex 1.5 (max pitch ~0.75 rad)."""
-    _, ok, _, maxp = summary("linoleum", "open_loop")
-    assert not any(ok) and max(maxp) < 0.9, f"success {ok}, max pitch {np.round(maxp, 2)}"
+    """Paper Sec. V-F: the first-generation controller, tuned for as much thrust as possible with the
+    tail on the ground, never flips RHex 1.5 (max pitch ~0.75 rad)."""
+    logs, ok, _, maxp = summary("linoleum", "open_loop")
+    assert not any(lg.flipped for lg in logs) and 0.6 < min(maxp) and max(maxp) < 0.9, \
+        f"flipped {[lg.flipped for lg in logs]}, max pitch {np.round(maxp, 2)}"
+    heights = per_trial_max(logs, tail_corner_height, in_thrust)
+    assert max(heights) < 0.005, f"max tail corner height {np.round(np.array(heights) * 1000)} mm"
 
 
 @pytest.mark.xfail(strict=True, reason="measured: no 3-thrust flip exists yet; through the scaled multi-"

@@ -17,10 +17,19 @@ from .flip_machine import Measurement, Phase, ThrustCommand
 
 @dataclass(frozen=True)
 class SweepConfig:
-    speed: float = 6.0     # [rad/s] sweep rate of the leg angle (toes pushed backward: phi decreasing)
-    angle: float = 2.0     # [rad] sweep length, after which the reference holds
+    speed: float = 12.0    # [rad/s] sweep rate of the leg angle (toes pushed backward: phi decreasing)
+    angle: float = 2.5     # [rad] sweep length, after which the reference holds
     kp: float = 20.0       # [N m/rad] per motor
     kd: float = 0.5        # [N m s/rad] per motor
+    pair_speed_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)  # [-] per pair (rear, middle, front)
+    #   factor on speed and angle (the sweep lasts angle/speed for every pair)
+    pair_gain_scale: tuple[float, float, float] = (0.05, 1.0, 1.0)  # [-] per pair factor on kp and kd.
+    #   The rear hips sit 6 cm from the tail: a stiff rear sweep pushes the tail off the ground
+    #   (measured on linoleum: tail corner up 70-85 mm with 1.0). Nearly passive rear legs keep it
+    #   down (< 1 mm), and the front and middle sweeps can then be fast. Hand-tuned as the paper's
+    #   (Sec. V-F, "as much thrust as possible while keeping the tail on the ground"), 2 seeds each:
+    #   speed 6 / angle 2 / rear 1.0: 0.35 rad, tail 73 mm; 12 / 2 / 0.1: 0.80 rad, 21 mm;
+    #   12 / 2.5 / 0.05: 0.75 rad, 0 mm; 16 / 2.5 / 0.05: 0.88 rad, 0 mm (never flips either).
 
 
 class OpenLoopSweep:
@@ -39,7 +48,9 @@ class OpenLoopSweep:
         c = self.cfg
         elapsed = min(m.t - self._t0, c.angle / c.speed)
         moving = (m.t - self._t0) < c.angle / c.speed
-        ref = self._phi0 - c.speed * elapsed
+        v = c.speed * np.asarray(c.pair_speed_scale, dtype=float)
+        g = np.asarray(c.pair_gain_scale, dtype=float)
+        ref = self._phi0 - v * elapsed
         err = kin.wrap(ref - m.pair_angle())
-        per_motor = c.kp * err + c.kd * ((-c.speed if moving else 0.0) - m.pair_speed())
+        per_motor = g * (c.kp * err + c.kd * ((-v if moving else 0.0) - m.pair_speed()))
         return ThrustCommand(pair_torque=np.where(active, 2.0 * per_motor, 0.0), status="open_loop")
