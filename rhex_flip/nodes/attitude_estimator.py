@@ -58,7 +58,11 @@ class AttitudeEstimatorNode(Node):
 
     def kinematic_pitch(self, joints) -> float | None:
         """Pitch with the tail and the highest-propping toe on the ground (None if unknown)."""
-        if joints is None or len(joints.position) != 6 or not np.all(np.isfinite(joints.position)):
+        if joints is None:
+            return None
+        if len(joints.position) != 6 or not np.all(np.isfinite(joints.position)):
+            self.diag.error(f"joint state with {len(joints.position)} positions or non-finite ones: "
+                            "no kinematic pitch", "rejected_joint_state")
             return None
         phi = np.asarray(joints.position).reshape(3, 2)
         pair = np.arctan2(np.sin(phi).sum(1), np.cos(phi).sum(1))
@@ -82,6 +86,9 @@ class AttitudeEstimatorNode(Node):
             e = self.est.update((g.x, g.y, g.z), (a.x, a.y, a.z), dt, self.kinematic_pitch(msgs["joints"]))
         except ValueError as exc:
             self.diag.error(f"IMU sample rejected: {exc}", "rejected_imu")
+            return
+        if not all(math.isfinite(v) for v in (e.pitch, e.pitch_rate, e.pitch_acceleration, *e.q)):
+            self.diag.error("estimate not finite: not published", "rejected_estimate")
             return
         self._last_ns = t
         self.diag.tick()

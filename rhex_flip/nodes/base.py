@@ -72,8 +72,17 @@ def declare_robot(node: Node) -> P.RobotParams:
 
 
 def declare_surface(node: Node, default_surface: str = "linoleum") -> P.SurfaceParams:
-    """Declare surface.* (defaults: config/surfaces/linoleum.yaml) and validate them."""
+    """Declare surface.* (defaults: config/surfaces/linoleum.yaml) and validate them.
+
+    A surface is one unit: parameters that give some surface.* values must give
+    all of them (else a file missing mu_t would silently run with linoleum's).
+    """
     defaults = P.read_ros_parameters(P.surface_path(default_surface), "surface")
+    given = {k.split(".", 1)[1] for k in getattr(node, "_parameter_overrides", {}) if k.startswith("surface.")}
+    missing = sorted(set(defaults) - given)
+    if given and missing:
+        raise StartupError(f"surface parameters incomplete: missing {', '.join('surface.' + k for k in missing)} "
+                           f"(a surface file must give every key of config/surfaces/{default_surface}.yaml)")
     try:
         return P.SurfaceParams.from_dict(_declare_section(node, "surface", defaults))
     except P.ParameterError as exc:
@@ -163,7 +172,12 @@ def spin(executor, should_stop=lambda: False):
 
 def main_for(node_class, args=None) -> int:
     """Standard main(): init, build the node, spin; quiet on Ctrl-C; exit 2 on bad parameters."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # e.g. a parameter file that is not valid YAML
+        print(f"[{node_class.__name__}] cannot start: cannot read the arguments or parameter files: {exc}",
+              file=sys.stderr)
+        return 2
     node = None
     try:
         node = node_class()

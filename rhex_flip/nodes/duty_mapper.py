@@ -4,8 +4,15 @@ Subscribes rhex/hip_torque (HipTorque), joint_states (JointState, six hips),
 battery (BatteryState); publishes motor/duty (MotorDuty) once per torque
 command, stamped with the command's stamp, and zeros whenever the command is
 older than command_timeout (checked on every joint state and by a timer).
+Refused and counted in /diagnostics (the previous command stays, so a dead
+or confused optimizer ends in zero duty by the timeout): a command with NaN
+or Inf, a command stamped before the newest accepted one, hip speeds that
+are not six finite values, a battery voltage outside (0, 100) V. A command
+beyond the motor limits gives duty clipped to [-1, 1] (counted). The
+command_timeout parameter may be changed at run time within its range.
 """
 import rclpy  # noqa: F401  (imported first: the ROS wheels set up their libraries)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState, JointState
 
@@ -14,7 +21,7 @@ from rclpy.clock import Clock, ClockType
 
 from rhex_flip.nodes.base import Diagnostics, declare, declare_robot, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
-from rhex_flip.nodes.stamp_sync import StampedHistory, StampSync
+from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
 from rhex_flip_msgs.msg import HipTorque, MotorDuty
 
 
@@ -38,6 +45,15 @@ class DutyMapperNode(Node):
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(timeout / 2.0, self.on_watchdog)
         self._zeroed = False
+        self.order = StampOrder(strict=False)  # an equal stamp is the same sample's command again
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+
+    def on_set_parameters(self, params):
+        """Apply an in-range command_timeout at once (the descriptor has already refused out-of-range values)."""
+        for p in params:
+            if p.name == "command_timeout":
+                self.mapper.command_timeout = self.mapper.state_timeout = float(p.value)
+        return SetParametersResult(successful=True)
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -50,7 +66,10 @@ class DutyMapperNode(Node):
         bat = self.battery.latest_before(stamp_ns(cmd.header.stamp))
         if bat is not None and not self.mapper.set_battery(bat[1], now):
             self.diag.error(self.mapper.status.last_error, "rejected_battery")
-        if not self.mapper.set_torque(cmd.motor_torque, now):
+        if not self.order.accept(stamp_ns(cmd.header.stamp)):
+            self.diag.error(f"torque command stamped {stamp_ns(cmd.header.stamp)} ns, before the newest "
+                            f"{self.order.last} ns: refused", "rejected_out_of_order")
+        elif not self.mapper.set_torque(cmd.motor_torque, now):
             self.diag.error(self.mapper.status.last_error, "rejected_torque")
         self.publish(cmd.header.stamp)
 
@@ -61,7 +80,10 @@ class DutyMapperNode(Node):
             self.publish(msg.header.stamp)
 
     def on_battery(self, msg: BatteryState):
-        self.battery.put(stamp_ns(msg.header.stamp), msg.voltage)
+        if 0.0 < msg.voltage < 100.0:  # False for NaN
+            self.battery.put(stamp_ns(msg.header.stamp), msg.voltage)
+        else:
+            self.diag.error(f"battery voltage {msg.voltage} is not in (0, 100) V: refused", "rejected_battery")
 
     def on_watchdog(self):
         if not self.mapper.command_fresh(self.now()) and not self._zeroed:

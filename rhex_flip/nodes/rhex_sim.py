@@ -6,8 +6,21 @@ waits for the duty that answers it (same stamp), then steps: deterministic on
 a loaded machine. 'realtime' steps on the wall clock at the control rate.
 Either way a duty older than watchdog_timeout (node clock) acts as zero, and
 the duty computed from a sample acts one period later, as on the robot.
+
+Fault injection (parameters fault.*, all off by default): plant faults (gyro
+bias step, battery sag, toe friction along the ground) wrap the simulator
+(rhex_flip.sim.faults); message faults act here. fault.imu_drop_rate drops
+each IMU message with that probability (its own seeded stream: the same seed
+drops the same samples). fault.sensor_latency holds every IMU and joint-state
+message back that long on the node's clock before publishing it (rounded up to
+whole control periods; the stamp stays the sample's), as a late message
+would be: it does arrive, later. In lockstep the simulator then waits for the
+answer to the sample it has just released, so the loop stays deterministic
+with latency + one period of actuation delay; it never waits for an answer to
+a sample whose IMU message was dropped (none will come) and steps on.
 """
 import math
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +39,7 @@ from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.sim import physical
 from rhex_flip.sim.closed_loop import body_energy
 from rhex_flip.sim.duty_latch import DutyLatch
+from rhex_flip.sim.faults import FaultySimulator, PlantFaults
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
 from rhex_flip_msgs.msg import BodyState, MotorDuty
@@ -51,6 +65,37 @@ def declare_sim_params(node: Node) -> SimParams:
         out[key] = declare(node, f"sim.{key}", default, f"simulator setting '{key}' (see config/sim.yaml)")
     try:
         return SimParams.from_dict(out)
+    except ParameterError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def declare_faults(node: Node) -> PlantFaults:
+    """fault.* plant faults (rhex_flip.sim.faults), each validated with its range."""
+    d = PlantFaults()
+    values = dict(
+        gyro_bias_step=declare(node, "fault.gyro_bias_step", list(d.gyro_bias_step),
+                               "[rad/s] gyro bias step (base_link x, y, z; pitch is y) from fault.gyro_bias_time"),
+        gyro_bias_time=declare(node, "fault.gyro_bias_time", d.gyro_bias_time,
+                               "[s] sim time of the gyro bias step", 0.0, 1e6),
+        battery_drop=declare(node, "fault.battery_drop", d.battery_drop,
+                             "[V] battery EMF drop from fault.battery_drop_time", 0.0, 50.0),
+        battery_drop_time=declare(node, "fault.battery_drop_time", d.battery_drop_time,
+                                  "[s] sim time of the battery drop", 0.0, 1e6),
+        friction_profile=declare(node, "fault.friction_profile", d.friction_profile,
+                                 "toe friction along the ground: 'none', 'step' or 'sine'"),
+        friction_scale=declare(node, "fault.friction_scale", d.friction_scale,
+                               "[-] factor on the plant's mu_t everywhere (the controller keeps its own)", 0.01, 10.0),
+        friction_step_x=declare(node, "fault.friction_step_x", d.friction_step_x,
+                                "[m] world x from which fault.friction_step_scale applies", -1e3, 1e3),
+        friction_step_scale=declare(node, "fault.friction_step_scale", d.friction_step_scale,
+                                    "[-] mu_t factor beyond fault.friction_step_x", 0.01, 10.0),
+        friction_sine_amplitude=declare(node, "fault.friction_sine_amplitude", d.friction_sine_amplitude,
+                                        "[-] relative amplitude of the sinusoidal mu_t", 0.0, 0.99),
+        friction_sine_wavelength=declare(node, "fault.friction_sine_wavelength", d.friction_sine_wavelength,
+                                         "[m] wavelength of the sinusoidal mu_t", 0.01, 1e3),
+    )
+    try:
+        return PlantFaults.from_dict(values)
     except ParameterError as exc:
         raise StartupError(str(exc)) from None
 
@@ -81,11 +126,23 @@ class RhexSimNode(Node):
                                "step from the start; false: wait for the rhex_sim/start service (a recorder "
                                "or test can then subscribe first and miss nothing)")
         self.imu_frame = declare(self, "imu_frame", "imu_link", "frame of the IMU samples (aligned with base_link)")
+        self.plant_faults = declare_faults(self)
+        self.imu_drop_rate = declare(self, "fault.imu_drop_rate", 0.0,
+                                     "[-] probability that an IMU message is dropped (seeded by 'seed')", 0.0, 1.0)
+        self.latency = declare(self, "fault.sensor_latency", 0.0,
+                               "[s] IMU and joint-state messages are published this much later (node clock, "
+                               "rounded up to whole periods)", 0.0, 0.1)
+        self._args = (robot, sim_params, surface)
         try:
-            self.sim = Simulator(robot, sim_params, surface, seed=self.seed)
+            self.sim = self.make_sim(self.seed)
         except (ParameterError, ValueError) as exc:
             raise StartupError(str(exc)) from None
-        self._args = (robot, sim_params, surface)
+        self._drop_rng = np.random.default_rng([self.seed, 7])  # a stream of its own: the plant's stay as they were
+        self._delay = deque()      # (release time [s, node clock], stamp [ns], JointState, Imu or None)
+        self._awaited = None       # lockstep: stamp [ns] of the released sample whose answer is awaited
+        self._last_out = None      # (JointState, Imu or None) last released: offered again while nobody answers
+        self._last_tick = None
+        self._released_t = -math.inf  # [s] sim time of the newest released sample
         self.period = sim_params.control_period
         self.z_rest = float(self.sim.sample().truth.position[2])
         self.latch = DutyLatch(timeout, delay_steps=1 if self.mode == "lockstep" else 0)
@@ -116,6 +173,10 @@ class RhexSimNode(Node):
         else:
             self.create_timer(self.period, self.on_realtime_tick, clock=self._wall)
 
+    def make_sim(self, seed: int):
+        sim = Simulator(*self._args, seed=seed)
+        return FaultySimulator(sim, self.plant_faults) if self.plant_faults != PlantFaults() else sim
+
     # -- time ------------------------------------------------------------------
     def stamp_of(self, t_sim: float) -> int:
         return self._t0_ns + int(round(t_sim * 1e9))
@@ -134,7 +195,7 @@ class RhexSimNode(Node):
             self.diag.error(f"duty {list(np.round(duty, 3))} has NaN, Inf or |d| > 1: those motors get zero torque",
                             "rejected_duty")
         self.latch.receive(duty, self.now_s())
-        if self.mode == "lockstep" and not self._answered and stamp_ns(msg.header.stamp) == self.stamp_of(self.sim.time):
+        if self.mode == "lockstep" and not self._answered and stamp_ns(msg.header.stamp) == self._awaited:
             self._answered = self._ever_answered = True
             self.advance()
 
@@ -147,8 +208,8 @@ class RhexSimNode(Node):
                 self._t0_ns = self.get_clock().now().nanoseconds
             elif self._answered and self._published_wall:  # paused after an answer: step on
                 self.advance()
-            else:
-                self.publish_sample()
+            elif not self.publish_sample():  # nothing to answer yet (sensor latency): step on
+                self.advance()
         res.success, res.message = True, "running"
         return res
 
@@ -168,31 +229,45 @@ class RhexSimNode(Node):
         if self._answered or waited < self.answer_timeout:
             return
         if not self._ever_answered:  # the controller graph is not up yet: offer the sample again
-            self.publish_sample()
+            self.republish()
             return
         self.diag.count("unanswered_samples")
         self.advance()
 
     def on_realtime_tick(self):
+        now = self._wall.now().nanoseconds
+        if self._last_tick is not None:  # a tick later than 1.5 periods missed a period
+            late = int(round((now - self._last_tick) * 1e-9 / self.period)) - 1
+            if late > 0:
+                self.diag.count("late_ticks", late)
+        self._last_tick = now
         if self.running:
             self.advance()
 
     # -- physics -------------------------------------------------------------------
     def advance(self):
-        if self.mode == "lockstep" and self.pause_at > 0.0 and self.sim.time >= self.pause_at - 1e-9:
-            self.pause_at = 0.0
-            self.running = False
-            return
-        if self.mode == "lockstep" and self.follower_behind():
-            self._held = True  # on_follower steps on when the follower catches up
-            return
-        duty = self.latch.for_next_step(self.now_s())
-        self.sim.step(duty)
-        self.diag.counters["watchdog_trips"] = self.latch.watchdog_trips
-        self.diag.counters["rejected_motor_commands"] = self.sim.rejections.total
-        self.publish_sample()
+        """Step once (realtime) or, in lockstep, until a released sample awaits its answer."""
+        while True:
+            # pause once the sample at pause_at is out (with sensor latency: released, some steps later)
+            if self.mode == "lockstep" and self.pause_at > 0.0 and self._released_t >= self.pause_at - 1e-9:
+                self.pause_at = 0.0
+                self.running = False
+                return
+            if self.mode == "lockstep" and self.follower_behind():
+                self._held = True  # on_follower steps on when the follower catches up
+                return
+            duty = self.latch.for_next_step(self.now_s())
+            self.sim.step(duty)
+            self.diag.counters["watchdog_trips"] = self.latch.watchdog_trips
+            self.diag.counters["rejected_motor_commands"] = self.sim.rejections.total
+            if self.publish_sample() or self.mode != "lockstep":
+                return
 
-    def publish_sample(self):
+    def publish_sample(self) -> bool:
+        """Publish the sample just taken (IMU and joint states through the fault delay line).
+
+        Returns whether an answer is now awaited: a sample with its IMU message was released.
+        """
         s = self.sim.sample()
         ns = self.stamp_of(s.t) if self.mode == "lockstep" else self.get_clock().now().nanoseconds
         stamp = rclpy.time.Time(nanoseconds=ns).to_msg()
@@ -201,7 +276,44 @@ class RhexSimNode(Node):
         js = JointState(name=HIP_JOINTS, position=s.hip_angle.tolist(), velocity=s.hip_velocity.tolist(),
                         effort=s.hip_torque.tolist())
         js.header.stamp = stamp
-        self.pub_js.publish(js)
+        imu = self.imu_message(s, stamp)
+        if self.imu_drop_rate > 0.0 and self._drop_rng.random() < self.imu_drop_rate:
+            imu = None
+            self.diag.count("dropped_imu")
+        if s.t - self._last_battery >= self.battery_period - 1e-9 or s.t < self._last_battery:
+            self._last_battery = s.t
+            bat = BatteryState(voltage=float(s.battery_voltage), present=True,
+                               power_supply_technology=BatteryState.POWER_SUPPLY_TECHNOLOGY_NIMH)
+            bat.header.stamp = stamp
+            self.pub_bat.publish(bat)
+        self.pub_truth.publish(self.body_state(s, stamp))
+        now = self.now_s()
+        self._delay.append((now + self.latency - 1e-9, ns, js, imu))
+        self._awaited = None
+        while self._delay and self._delay[0][0] <= now:
+            _, ns_k, js_k, imu_k = self._delay.popleft()
+            self._last_out = (js_k, imu_k)
+            self._released_t = (ns_k - self._t0_ns) * 1e-9
+            self.pub_js.publish(js_k)
+            if imu_k is not None:
+                self.pub_imu.publish(imu_k)
+                self._awaited = ns_k
+        self._answered = self._awaited is None
+        self._published_wall = self._wall.now().nanoseconds
+        self.diag.tick()
+        return self._awaited is not None
+
+    def republish(self):
+        """Offer the last released sample again (the graph was not up when it went out)."""
+        if self._last_out is not None:
+            js, imu = self._last_out
+            self.pub_clock.publish(ClockMsg(clock=js.header.stamp))
+            self.pub_js.publish(js)
+            if imu is not None:
+                self.pub_imu.publish(imu)
+        self._published_wall = self._wall.now().nanoseconds
+
+    def imu_message(self, s, stamp) -> Imu:
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = stamp, self.imu_frame
         imu.orientation_covariance[0] = -1.0  # REP-145: no orientation in a raw IMU message
@@ -211,17 +323,7 @@ class RhexSimNode(Node):
         gv, av = sp.gyro_noise_density ** 2 / (2 * self.period), sp.accel_noise_density ** 2 / (2 * self.period)
         imu.angular_velocity_covariance = [gv, 0.0, 0.0, 0.0, gv, 0.0, 0.0, 0.0, gv]
         imu.linear_acceleration_covariance = [av, 0.0, 0.0, 0.0, av, 0.0, 0.0, 0.0, av]
-        self.pub_imu.publish(imu)
-        if s.t - self._last_battery >= self.battery_period - 1e-9 or s.t < self._last_battery:
-            self._last_battery = s.t
-            bat = BatteryState(voltage=float(s.battery_voltage), present=True,
-                               power_supply_technology=BatteryState.POWER_SUPPLY_TECHNOLOGY_NIMH)
-            bat.header.stamp = stamp
-            self.pub_bat.publish(bat)
-        self.pub_truth.publish(self.body_state(s, stamp))
-        self._answered = False
-        self._published_wall = self._wall.now().nanoseconds
-        self.diag.tick()
+        return imu
 
     def body_state(self, s, stamp) -> BodyState:
         g = s.truth
@@ -243,20 +345,23 @@ class RhexSimNode(Node):
         self._last_stamp_ns = self.stamp_of(self.sim.time)
         try:
             if req.seed:
-                self.sim = Simulator(*self._args, seed=int(req.seed))
+                self.sim = self.make_sim(int(req.seed))
             hips = list(req.hip_angles) or None
             self.sim.reset(Pose(hip_angles=hips, alpha=req.pitch, x=req.x), settle=not req.no_settle)
         except (ValueError, ParameterError) as exc:
             res.success, res.message = False, str(exc)
             return res
         self.latch.clear()
+        self._delay.clear()
+        self._released_t = -math.inf
         self.z_rest = float(self.sim.sample().truth.position[2])
         # Stamps stay monotonic across resets: sim time restarts at 0 after this offset.
         self._t0_ns = (self.get_clock().now().nanoseconds if self.mode == "realtime"
                        else self._last_stamp_ns + int(round(self.period * 1e9)))
         self._last_battery = -math.inf
         self._ever_answered = False
-        self.publish_sample()
+        if not self.publish_sample() and self.mode == "lockstep" and self.running:
+            self.advance()
         res.success, res.message, res.time = True, "reset", self.sim.time
         return res
 

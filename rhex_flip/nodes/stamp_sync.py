@@ -93,3 +93,21 @@ class StampedHistory:
             if s < stamp_ns:
                 return s, v
         return self._items[-1] if self._items else None
+
+
+class StampOrder:
+    """Refuses a sample stamped before the newest accepted one (or, strict, at the same time).
+
+    A node whose core integrates or filters over time must not be fed an
+    out-of-order or repeated sample: accept() says whether to use it.
+    """
+
+    def __init__(self, strict: bool = True):
+        self.strict = strict
+        self.last: int | None = None
+
+    def accept(self, stamp_ns: int) -> bool:
+        if self.last is not None and (stamp_ns <= self.last if self.strict else stamp_ns < self.last):
+            return False
+        self.last = stamp_ns
+        return True

@@ -22,7 +22,7 @@ from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
 from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, StartupError, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
-from rhex_flip.nodes.stamp_sync import StampedHistory, StampSync
+from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque, ToeContact
 
@@ -90,6 +90,7 @@ class ThrustOptimizerNode(Node):
         self.create_subscription(BatteryState, "battery", self.on_battery, 10)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.battery = StampedHistory()
+        self.order = StampOrder()
         self.last = None           # the latest Measurement
         self.rest_since = None
         self.rate_lp = 0.0
@@ -145,6 +146,9 @@ class ThrustOptimizerNode(Node):
 
     def on_sample(self, msgs, exact):
         stamp = msgs["contact"].header.stamp
+        if not self.order.accept(stamp_ns(stamp)):
+            self.diag.error(f"sample stamped {stamp_ns(stamp)} ns not after the last: dropped", "rejected_out_of_order")
+            return
         m = self.measurement(msgs)
         if m is None:
             if self.goal is not None and not self.machine.done:
@@ -154,7 +158,8 @@ class ThrustOptimizerNode(Node):
             return
         self.last = m
         o = msgs["att"].orientation
-        self.up_z = rotate((o.w, o.x, o.y, o.z), (0.0, 0.0, 1.0))[2]  # base_link z in the world
+        up_z = rotate((o.w, o.x, o.y, o.z), (0.0, 0.0, 1.0))[2]  # base_link z in the world
+        self.up_z = up_z if math.isfinite(up_z) else math.nan
         # At rest: the pitch rate, low-passed (50 ms) against gyro noise, stays small for 0.2 s.
         self.rate_lp += (m.pitch_rate - self.rate_lp) * min(1.0, 0.002 / 0.05)
         self.rest_since = (self.rest_since or m.t) if abs(self.rate_lp) < 0.05 else None
@@ -169,6 +174,10 @@ class ThrustOptimizerNode(Node):
         self.finish_if_done()
 
     def publish(self, stamp, out):
+        if not np.all(np.isfinite(out.motor_torque)):  # never NaN on the wire, whatever the core did
+            self.diag.error("the controller produced a non-finite torque: zero torque", "rejected_nonfinite_output")
+            self.publish_safe(stamp)
+            return
         msg = HipTorque(motor_torque=out.motor_torque, pair_torque=out.motor_torque.reshape(3, 2).sum(1))
         msg.header.stamp = stamp
         th = out.thrust
@@ -221,7 +230,7 @@ class ThrustOptimizerNode(Node):
         m = self.last
         if m is None:
             return "no sensor data yet"
-        if self.up_z > -0.7 or abs(m.pitch) > 0.2:
+        if not (self.up_z <= -0.7 and abs(m.pitch) <= 0.2):  # NaN: refused
             return f"not lying upside down and flat (pitch {m.pitch:.2f} rad, body z up-component {self.up_z:.2f})"
         if self.rest_since is None or m.t - self.rest_since < 0.2:
             return "not at rest"

@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from rhex_flip.control.stiction import StictionDetector
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
-from rhex_flip.nodes.stamp_sync import StampSync
+from rhex_flip.nodes.stamp_sync import StampOrder, StampSync
 from rhex_flip_msgs.msg import Attitude, ToeContact
 
 
@@ -32,6 +32,7 @@ class ToeStictionDetectorNode(Node):
         self.create_subscription(JointState, "joint_states",
                                  lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.order = StampOrder()
 
     def on_sample(self, msgs, exact):
         att, joints = msgs["att"], msgs["joints"]
@@ -39,6 +40,10 @@ class ToeStictionDetectorNode(Node):
         if joints is None or len(joints.position) != 6 or not np.all(np.isfinite(joints.position)) \
                 or not np.all(np.isfinite(values)):
             self.diag.error("attitude or joint state missing or not finite: no contact estimate", "rejected_input")
+            return
+        if not self.order.accept(stamp_ns(att.header.stamp)):
+            self.diag.error(f"attitude stamp {stamp_ns(att.header.stamp)} ns not after the last: dropped",
+                            "rejected_out_of_order")
             return
         e = self.det.update(*values, joints.position)
         msg = ToeContact(in_contact=[bool(c) for c in e.in_contact], rear_toe_stuck=bool(e.rear_toe_stuck),

@@ -29,6 +29,10 @@ def parse_args(argv):
     p.add_argument("--realtime", action="store_true", help="step on the wall clock (default: lockstep on sim time)")
     p.add_argument("--single-process", action="store_true", help="run the five nodes in this process")
     p.add_argument("--max-thrusts", type=int, default=0, help="give up after this many thrusts (0: node default)")
+    p.add_argument("--kill", metavar="NODE@PHASE[+RESTART_DELAY]",
+                   help="fail-safe study (separate processes): SIGKILL a controller node when the flip first "
+                        "reaches PHASE (e.g. thrust_optimizer@THRUST_I) and, with +SECONDS, restart it that "
+                        "much sim time later")
     p.add_argument("--no-report", action="store_true", help="skip the figures")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object, the last line")
     return p.parse_args(argv)
@@ -53,14 +57,15 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, on_sigint)
     opts = TrialOptions(surface=args.surface, controller=args.controller, seed=args.seed,
                         sim_params_file=args.sim_params, bag=args.bag, realtime=args.realtime,
-                        single_process=args.single_process, max_thrusts=args.max_thrusts)
+                        single_process=args.single_process, max_thrusts=args.max_thrusts, kill=args.kill)
 
     def progress(phase, max_pitch, thrusts, t):
         print(f"  t={t:6.3f} s  {phase:<10s} max pitch {max_pitch:5.2f} rad  thrusts {thrusts}", file=sys.stderr)
 
     print(f"flip_trial: {args.surface}, {args.controller}, seed {args.seed}, "
           f"{'real time' if args.realtime else 'lockstep'}, "
-          f"{'one process' if args.single_process else 'separate processes'}", file=sys.stderr)
+          f"{'one process' if args.single_process else 'separate processes'}"
+          + (f", kill {args.kill}" if args.kill else ""), file=sys.stderr)
     try:
         s = run_trial(opts, progress=progress, stop=lambda: stop["requested"])
     except TrialError as exc:

@@ -27,7 +27,7 @@ from rclpy.parameter import Parameter
 from rhex_flip.control.flip_machine import THRUST_PHASES, Phase
 from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.clock_utils import stamp_ns
-from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, parameter_files, ros_args
+from rhex_flip.trial.graph import CONTROLLER_NODES, NODES, InProcessGraph, graph_parameters, parameter_files, ros_args
 from rhex_flip.trial.recorder import BagRecorder
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, BodyState, FlipState, HipTorque
@@ -54,6 +54,13 @@ class TrialOptions:
     wall_timeout: float = 300.0          # [s] of wall time for the whole trial
     after_flip: float = 1.5              # [s] keep recording after the result (the landing)
     overrides: dict = field(default_factory=dict)  # node -> {parameter: value}
+    # Fail-safe study (separate processes only): "NODE@PHASE[+RESTART_DELAY]" SIGKILLs NODE when the
+    # flip state first reaches PHASE and, with a delay [s of sim time], starts it again that much later.
+    # A killed thrust_optimizer loses the goal: with a restart, the goal is sent again once the new
+    # optimizer answers (refusals retried, e.g. until the robot is at rest again); without one the
+    # trial ends after_kill later.
+    kill: str | None = None
+    after_kill: float = 1.0              # [s] sim time recorded after a kill without restart
 
 
 @dataclass
@@ -72,6 +79,7 @@ class TrialSummary:
     max_pitch_error: float | None = None
     sim_time: float = 0.0
     wall_time: float = 0.0
+    kill: dict | None = None             # node, phase, t_kill, t_restart (sim time), when TrialOptions.kill
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -140,7 +148,75 @@ def _with_pause(opts: TrialOptions) -> dict:
     if not opts.realtime:
         # pause for the goal; never run more than 0.1 s of sim time ahead of the recorder
         out.setdefault("rhex_sim", {}).update(pause_at=opts.rest_before_goal, follower_window=0.1)
+        if opts.kill:
+            # a dead node answers nothing: step on after 0.25 s of wall time per sample (until the duty
+            # mapper's watchdog answers with zero duty) instead of the default 2 s
+            out["rhex_sim"].setdefault("lockstep_answer_timeout", 0.25)
     return out
+
+
+@dataclass
+class KillPlan:
+    """TrialOptions.kill parsed: "NODE@PHASE[+RESTART_DELAY]"."""
+
+    node: str
+    phase: Phase
+    restart_delay: float | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> "KillPlan":
+        node, at, rest = text.partition("@")
+        phase, plus, delay = rest.partition("+")
+        if not at or node not in CONTROLLER_NODES:
+            raise TrialError(f"--kill {text!r}: expected NODE@PHASE[+RESTART_DELAY] with NODE one of "
+                             f"{', '.join(CONTROLLER_NODES)}")
+        try:
+            ph = Phase[phase]
+        except KeyError:
+            raise TrialError(f"--kill {text!r}: phase must be one of {', '.join(p.name for p in Phase)}") from None
+        try:
+            d = float(delay) if plus else None
+        except ValueError:
+            d = math.nan
+        if d is not None and not 0.0 <= d <= 60.0:
+            raise TrialError(f"--kill {text!r}: restart delay must be a number of seconds in [0, 60]")
+        return cls(node, ph, d)
+
+
+class _Killer:
+    """Kills and restarts one node process as its KillPlan says; the others must stay alive."""
+
+    def __init__(self, plan: KillPlan | None, procs: dict, commands: dict, log_dir: Path):
+        self.plan, self.procs, self.commands, self.log_dir = plan, procs, commands, log_dir
+        self.t_kill = self.t_restart = None
+
+    @property
+    def down(self) -> bool:
+        return self.t_kill is not None and self.t_restart is None
+
+    def check_alive(self):
+        _check_alive({n: p for n, p in self.procs.items() if not (self.down and n == self.plan.node)})
+
+    def poll(self, client: "_Client") -> None:
+        plan = self.plan
+        if plan is None:
+            return
+        if self.t_kill is None and client.phase == plan.phase:
+            proc = self.procs[plan.node]
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            self.t_kill = client.t
+        elif self.down and plan.restart_delay is not None and client.t >= self.t_kill + plan.restart_delay:
+            log = open(self.log_dir / f"{plan.node}.log", "a")
+            self.procs[plan.node] = subprocess.Popen(self.commands[plan.node], stdout=log, stderr=subprocess.STDOUT,
+                                                     env=dict(os.environ), start_new_session=True)
+            self.t_restart = client.t
+
+    def record(self) -> dict | None:
+        if self.plan is None:
+            return None
+        return dict(node=self.plan.node, phase=self.plan.phase.name, restart_delay=self.plan.restart_delay,
+                    t_kill=self.t_kill, t_restart=self.t_restart)
 
 
 def _default_bag(opts: TrialOptions) -> Path:
@@ -148,12 +224,16 @@ def _default_bag(opts: TrialOptions) -> Path:
     return Path("trials") / f"{opts.surface}_{opts.controller}_s{opts.seed}_{stamp}"
 
 
-def _start_processes(files: list[str], log_dir: Path) -> dict[str, subprocess.Popen]:
+def _node_commands(files: list[str]) -> dict[str, list[str]]:
     lib = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip"
+    return {name: [str(lib / name), *ros_args(files)] for name in NODES}
+
+
+def _start_processes(commands: dict[str, list[str]], log_dir: Path) -> dict[str, subprocess.Popen]:
     procs = {}
-    for name in NODES:
+    for name, cmd in commands.items():
         log = open(log_dir / f"{name}.log", "w")
-        procs[name] = subprocess.Popen([str(lib / name), *ros_args(files)], stdout=log, stderr=subprocess.STDOUT,
+        procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                        env=dict(os.environ), start_new_session=True)
     return procs
 
@@ -178,10 +258,14 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         raise TrialError(f"bag folder {bag} exists already: choose another --bag")
     bag.parent.mkdir(parents=True, exist_ok=True)
     clock_mode = "realtime" if opts.realtime else "lockstep"
+    plan = KillPlan.parse(opts.kill) if opts.kill else None
+    if plan and opts.single_process:
+        raise TrialError("--kill needs separate processes (not --single-process)")
     summary = TrialSummary(opts.surface, opts.controller, opts.seed, bag=str(bag))
     t_wall = time.monotonic()
     tmp = tempfile.TemporaryDirectory(prefix="rhex_trial_")
     graph, procs, context = None, {}, None
+    killer = _Killer(None, procs, {}, Path(tmp.name))
     try:
         if opts.single_process:
             graph = InProcessGraph(opts.surface, opts.controller, opts.seed, clock_mode, opts.sim_params_file,
@@ -190,7 +274,9 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         else:
             doc = graph_parameters(opts.surface, opts.controller, opts.seed, clock_mode, opts.sim_params_file,
                                    _with_pause(opts))
-            procs = _start_processes(parameter_files(opts.surface, doc, tmp.name), Path(tmp.name))
+            commands = _node_commands(parameter_files(opts.surface, doc, tmp.name))
+            procs.update(_start_processes(commands, Path(tmp.name)))
+            killer = _Killer(plan, procs, commands, Path(tmp.name))
             context = rclpy.Context()
             rclpy.init(context=context)
             executor = make_executor(context)
@@ -198,8 +284,8 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         executor.add_node(client)
         with BagRecorder(client, bag) as recorder:
             _start_when_connected(client, executor, recorder, procs, t_wall, opts.wall_timeout)
-            result = _drive(client, executor, opts, procs, t_wall, stop)
-            _linger(executor, client, opts.after_flip, t_wall, opts.wall_timeout)
+            result = _drive(client, executor, opts, killer, t_wall, stop)
+            _linger(executor, client, opts.after_flip, t_wall, opts.wall_timeout, killer)
         summary.bag = str(recorder.path)
         if result is not None:
             # Success: the controller saw the flip and, where ground truth exists, the robot
@@ -215,6 +301,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         summary.peak_energy = client.peak_energy if math.isfinite(client.peak_energy) else None
         summary.max_pitch_error = client.pitch_error()
         summary.sim_time = max(client.t, 0.0)
+        summary.kill = killer.record()
         client.destroy_node()
     finally:
         if graph is not None:
@@ -261,13 +348,28 @@ def _start_when_connected(client: _Client, executor, recorder: BagRecorder, proc
     _call(client, executor, start, procs)
 
 
-def _drive(client: _Client, executor, opts: TrialOptions, procs, t_wall: float, stop):
+def _drive(client: _Client, executor, opts: TrialOptions, killer: _Killer, t_wall: float, stop):
     """Spin until the action result, a timeout or stop(); returns the result or None."""
     goal_future = result_future = None
     t_goal = next_try = None
+    procs = killer.procs
+    lost_goal = False  # the optimizer holding the goal was killed
     while time.monotonic() - t_wall < opts.wall_timeout and not stop():
         executor.spin_once(timeout_sec=0.01)
-        _check_alive(procs)
+        was_down = killer.down
+        killer.poll(client)
+        killer.check_alive()
+        if killer.down and not was_down and killer.plan.node == "thrust_optimizer":
+            goal_future = result_future = None
+            lost_goal = True
+        if lost_goal:
+            if killer.plan.restart_delay is None:
+                if client.t - killer.t_kill > opts.after_kill:
+                    return None
+                continue
+            if killer.down or client.t_answered <= killer.t_restart:
+                continue  # wait until the new optimizer answers
+            lost_goal, next_try = False, client.t
         if result_future is not None:
             if result_future.done():
                 return result_future.result().result
@@ -283,7 +385,7 @@ def _drive(client: _Client, executor, opts: TrialOptions, procs, t_wall: float, 
                 if not opts.realtime:
                     _call(client, executor, client.start, procs)  # resume the paused simulator
                 continue
-            if not opts.realtime:
+            if not opts.realtime and killer.t_kill is None:
                 raise TrialError(f"the self_right goal was refused at t = {client.t:.3f} s (robot not at rest?)")
             goal_future, next_try = None, client.t + 0.05
         # Lockstep: the simulator pauses at rest_before_goal (graph parameter pause_at) and
@@ -291,14 +393,16 @@ def _drive(client: _Client, executor, opts: TrialOptions, procs, t_wall: float, 
         t_seen = client.t if opts.realtime else client.t_answered
         ready = t_seen >= opts.rest_before_goal - 1e-6 and (next_try is None or client.t >= next_try)
         if ready and client.action.server_is_ready():
-            if next_try is not None and client.t > opts.rest_before_goal + 5.0:
+            t_first = opts.rest_before_goal if killer.t_restart is None else killer.t_restart
+            if next_try is not None and client.t > t_first + 5.0:
                 raise TrialError("the self_right goal was refused for 5 s of sim time (robot not at rest?)")
             goal = SelfRight.Goal(controller=opts.controller, max_thrusts=opts.max_thrusts)
             goal_future = client.action.send_goal_async(goal)
     return None
 
 
-def _linger(executor, client, duration: float, t_wall: float, wall_timeout: float):
+def _linger(executor, client, duration: float, t_wall: float, wall_timeout: float, killer: _Killer):
     t_end = client.t + duration
     while client.t < t_end and time.monotonic() - t_wall < wall_timeout:
         executor.spin_once(timeout_sec=0.01)
+        killer.poll(client)

@@ -1,7 +1,9 @@
 """flip_sweep: N seeded simulated flip trials per scenario, summarised like the paper's Table IV.
 
-A scenario is SURFACE[:CONTROLLER] (a file of config/surfaces/, controller
-model_based by default or open_loop). Trials run in --jobs worker processes
+A scenario is SURFACE[:CONTROLLER][+FAULT] (a file of config/surfaces/, controller
+model_based by default or open_loop, and optionally one of the fault presets
+of FAULTS, rhex_sim fault.* parameters; --faults crosses every scenario with
+a list of presets). Trials run in --jobs worker processes
 (multiprocessing 'spawn'); each worker is its own ROS 2 domain
 (ROS_DOMAIN_ID = --domain-base + worker index, discovery on localhost only),
 set before rclpy is imported, and runs its trials one after another with the
@@ -50,23 +52,39 @@ PAPER = {
 }
 
 
+# Fault presets: rhex_sim parameters (rhex_flip.nodes.rhex_sim, rhex_flip.sim.faults). The goal goes at
+# t = 1 s (TrialOptions.rest_before_goal): time-triggered faults strike then, mid-attempt for the controller.
+FAULTS = {
+    "imu_drop_10": {"fault.imu_drop_rate": 0.10},
+    "latency_5ms": {"fault.sensor_latency": 0.005},
+    "gyro_bias_0.05": {"fault.gyro_bias_step": [0.0, 0.05, 0.0], "fault.gyro_bias_time": 1.0},
+    "battery_21V": {"fault.battery_drop": 2.5, "fault.battery_drop_time": 1.0},  # 23.5 V -> 21 V EMF
+    "mu_t_-20%": {"fault.friction_scale": 0.8},  # the plant's toes; the controller keeps the surface's mu_t
+}
+
+
 @dataclass(frozen=True)
 class Scenario:
     surface: str
     controller: str = "model_based"
+    fault: str = ""
 
     @property
     def name(self) -> str:
-        return self.surface if self.controller == "model_based" else f"{self.surface}:{self.controller}"
+        base = self.surface if self.controller == "model_based" else f"{self.surface}:{self.controller}"
+        return f"{base}+{self.fault}" if self.fault else base
 
     @classmethod
     def parse(cls, text: str) -> "Scenario":
-        surface, _, controller = text.strip().partition(":")
+        head, _, fault = text.strip().partition("+")
+        surface, _, controller = head.partition(":")
         controller = controller or "model_based"
         if controller not in CONTROLLERS:
             raise ValueError(f"scenario '{text}': controller must be one of {', '.join(CONTROLLERS)}")
+        if fault and fault not in FAULTS:
+            raise ValueError(f"scenario '{text}': fault must be one of {', '.join(FAULTS)}")
         load_surface(surface)  # ParameterError names the known surfaces
-        return cls(surface, controller)
+        return cls(surface, controller, fault)
 
 
 # -- worker processes ---------------------------------------------------------------------------------
@@ -88,13 +106,14 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial  # after the domain is set
 
     while (task := tasks.get()) is not None:
-        surface, controller, seed, bag = task
-        record = {"scenario": Scenario(surface, controller).name, "surface": surface, "controller": controller,
-                  "seed": seed, "worker": index, "domain_id": domain_id, "sim_params": sim_params}
+        surface, controller, seed, bag, fault = task
+        record = {"scenario": Scenario(surface, controller, fault).name, "surface": surface, "controller": controller,
+                  "seed": seed, "worker": index, "domain_id": domain_id, "sim_params": sim_params, "fault": fault}
         t0 = time.monotonic()
         try:
             opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True,
-                                sim_params_file=sim_params)
+                                sim_params_file=sim_params,
+                                overrides={"rhex_sim": dict(FAULTS[fault])} if fault else {})
             if sim_timeout:
                 opts.sim_timeout = sim_timeout
             record.update(run_trial(opts).as_dict())
@@ -153,10 +172,10 @@ def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int 
     """Run every (scenario, seed) trial in `jobs` spawned worker processes; returns the per-trial records."""
     out.mkdir(parents=True, exist_ok=True)
     bags = out / "bags"
-    tasks = [(sc.surface, sc.controller, seed, str(bags / f"{sc.name.replace(':', '_')}_s{seed}"))
+    tasks = [(sc.surface, sc.controller, seed, str(bags / f"{_file_name(sc.name)}_s{seed}"), sc.fault)
              for sc in scenarios for seed in seeds]
-    for *_, bag in tasks:
-        if Path(bag).exists():
+    for task in tasks:
+        if Path(bag := task[3]).exists():
             raise FileExistsError(f"{bag} exists already: choose another --out")
     jobs = max(1, min(jobs, len(tasks)))
     if domain_base is None:
@@ -200,6 +219,10 @@ def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int 
     return records
 
 
+def _file_name(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in name)
+
+
 # -- the table ------------------------------------------------------------------------------------------
 def _mean_std(values) -> tuple[float | None, float | None]:
     values = [v for v in values if v is not None]
@@ -229,7 +252,7 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
             mu_t = None
         paper = PAPER.get(sc.name, {})
         rows.append({
-            "scenario": sc.name, "surface": sc.surface, "controller": sc.controller, "mu_t": mu_t,
+            "scenario": sc.name, "surface": sc.surface, "controller": sc.controller, "fault": sc.fault, "mu_t": mu_t,
             "trials": len(ran), "errors": len(mine) - len(ran), "successes": len(flipped),
             "success_rate": len(flipped) / len(ran) if ran else None, "flipped_reported": len(reported),
             "thrusts_mode": mode, "thrusts_min": min(thrusts) if thrusts else None,
@@ -246,7 +269,7 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
     return rows
 
 
-CSV_FIELDS = ("scenario", "surface", "controller", "mu_t", "trials", "errors", "successes", "success_rate",
+CSV_FIELDS = ("scenario", "surface", "controller", "fault", "mu_t", "trials", "errors", "successes", "success_rate",
               "flipped_reported",
               "thrusts_mode", "thrusts_min", "thrusts_max", "thrusts_all_min", "thrusts_all_max",
               "max_pitch_mean", "max_pitch_std", "flip_time_mean", "flip_time_std", "tail_lifted", "tail_known",
@@ -299,6 +322,10 @@ def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs
              "off the ground during a thrust phase."]
     if sim_params:
         notes.append(f"Simulated plant with --sim-params {sim_params} (the controller keeps its surface values).")
+    used = [r["fault"] for r in rows if r.get("fault")]
+    if used:
+        notes.append("Faults (rhex_sim parameters, rhex_flip.trial.sweep.FAULTS): "
+                     + "; ".join(f"{f}: {FAULTS[f]}" for f in dict.fromkeys(used)) + ".")
     if wall is not None:
         notes.append(f"Wall time {wall:.0f} s with {jobs} worker process(es).")
     return "\n".join(lines) + "\n\n" + "\n".join(notes) + "\n"
@@ -318,6 +345,8 @@ def parse_args(argv):
     p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS),
                    help="comma-separated SURFACE[:CONTROLLER] (default: the 6 Table IV surfaces, "
                         "linoleum_scaled and linoleum:open_loop)")
+    p.add_argument("--faults", default="", help="comma-separated fault presets (" + ", ".join(FAULTS) + "; 'none' "
+                                               "for no fault) crossed with every scenario (default: no fault)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--out", help="output folder (default trials/sweep_<time>)")
     p.add_argument("--domain-base", type=int, help="ROS_DOMAIN_ID of worker 0; worker i uses base + i "
@@ -359,6 +388,10 @@ def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         scenarios = [Scenario.parse(s) for s in args.scenarios.split(",") if s.strip()]
+        if args.faults:
+            faults = [f.strip() for f in args.faults.split(",") if f.strip()]
+            scenarios = [Scenario.parse(f"{sc.name}+{f}" if f != "none" else sc.name)
+                         for sc in scenarios for f in faults]
         seeds = parse_seeds(args)
     except (ValueError, ParameterError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)

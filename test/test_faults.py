@@ -1,0 +1,145 @@
+"""Fault injection: plant faults of rhex_flip.sim.faults, message faults of the rhex_sim node, sweep presets."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from rhex_flip.model.params import ParameterError, load_robot, load_surface
+from rhex_flip.sim.faults import FaultySimulator, PlantFaults
+from rhex_flip.sim.sim_params import load_sim_params
+from rhex_flip.sim.simulator import Simulator
+from rhex_flip.trial import sweep
+from rhex_flip.trial.runner import TrialOptions, run_trial
+
+ROBOT, SURFACE = load_robot(), load_surface("linoleum")
+PUSH = np.array([0.3, 0.3, -0.2, -0.2, 0.1, 0.1])  # some duty that moves the legs
+
+
+def pair(faults: PlantFaults, seed=3, **sim_changes):
+    sp = load_sim_params()
+    if sim_changes:
+        sp = sp.replace(**sim_changes)
+    return Simulator(ROBOT, sp, SURFACE, seed=seed), FaultySimulator(Simulator(ROBOT, sp, SURFACE, seed=seed), faults)
+
+
+@pytest.mark.parametrize("field, value", [("friction_sine_amplitude", 1.5), ("battery_drop", -1.0),
+                                          ("friction_scale", 0.0), ("gyro_bias_step", (0.0, 0.1)),
+                                          ("friction_profile", "ramp")])
+def test_out_of_range_fault_is_refused_naming_it(field, value):
+    with pytest.raises(ParameterError, match=f"fault.{field}"):
+        PlantFaults(**{field: value})
+
+
+def test_friction_profiles_along_x():
+    step = PlantFaults(friction_profile="step", friction_step_x=0.1, friction_step_scale=0.5, friction_scale=0.9)
+    np.testing.assert_allclose(step.friction_factor([-1.0, 0.0999, 0.1, 2.0]), [0.9, 0.9, 0.45, 0.45])
+    sine = PlantFaults(friction_profile="sine", friction_sine_amplitude=0.2, friction_sine_wavelength=0.4)
+    np.testing.assert_allclose(sine.friction_factor([0.0, 0.1, 0.3]), [1.0, 1.2, 0.8], atol=1e-12)
+
+
+def test_gyro_bias_step_adds_exactly_the_bias_from_its_time_on():
+    bias = (0.0, 0.05, -0.01)
+    ref, sim = pair(PlantFaults(gyro_bias_step=bias, gyro_bias_time=0.01))
+    for _ in range(10):
+        ref.step(PUSH)
+        sim.step(PUSH)
+        a, b = ref.sample(), sim.sample()
+        expected = np.array(bias) if a.t >= 0.01 - 1e-12 else np.zeros(3)
+        np.testing.assert_allclose(b.gyro - a.gyro, expected, atol=1e-12)
+        np.testing.assert_array_equal(a.hip_angle, b.hip_angle)  # the plant itself is untouched
+
+
+@pytest.mark.parametrize("resistance", [0.0, 0.15])
+def test_battery_drop_lowers_supply_and_measurement_at_its_time(resistance):
+    ref, sim = pair(PlantFaults(battery_drop=2.5, battery_drop_time=0.006), battery_resistance=resistance)
+    supply, measured = [], []
+    for _ in range(6):
+        ref.step(PUSH)
+        sim.step(PUSH)
+        supply.append((ref.sample().truth.supply_voltage, sim.sample().truth.supply_voltage))
+        measured.append(sim.sample().battery_voltage - ref.sample().battery_voltage)
+    before, after = np.array(supply[:3]), np.array(supply[3:])
+    np.testing.assert_allclose(before[:, 0], before[:, 1], atol=1e-12)  # steps starting before 6 ms
+    assert np.all(after[:, 0] - after[:, 1] > 2.0)  # with resistance the sag differs a little with current
+    assert np.mean(measured[3:]) < -2.0 and abs(np.mean(measured[:3])) < 1e-9
+    sim.reset()  # re-armed: sim time restarts at 0, nominal EMF again
+    assert sim.sample().truth.supply_voltage == pytest.approx(23.5)
+
+
+def test_toe_friction_follows_each_toes_x_and_slows_a_pushing_robot():
+    step = PlantFaults(friction_profile="step", friction_step_x=0.0, friction_step_scale=0.5)
+    ref, sim = pair(step)
+    x = sim.data.geom_xpos[sim._toe_geoms, 0].copy()
+    sim.step(PUSH)
+    np.testing.assert_allclose(sim.toe_friction, SURFACE.mu_t * step.friction_factor(x))
+    assert set(np.round(sim.toe_friction, 6)) == {SURFACE.mu_t, SURFACE.mu_t / 2}  # rear toes behind x = 0
+    # 20 % less friction everywhere: the same sweeping legs slip more, so the body moves differently.
+    ref, slick = pair(PlantFaults(friction_scale=0.8))
+    np.testing.assert_allclose(slick.toe_friction, 0.8 * SURFACE.mu_t)
+    for _ in range(100):
+        ref.step(np.full(6, 0.6))
+        slick.step(np.full(6, 0.6))
+    assert abs(ref.sample().truth.position[0] - slick.sample().truth.position[0]) > 1e-4
+
+
+def test_sweep_fault_scenarios_parse_and_name_their_preset():
+    sc = sweep.Scenario.parse("carpet+latency_5ms")
+    assert (sc.surface, sc.controller, sc.fault, sc.name) == ("carpet", "model_based", "latency_5ms",
+                                                              "carpet+latency_5ms")
+    assert sweep.Scenario.parse("linoleum:open_loop+imu_drop_10").name == "linoleum:open_loop+imu_drop_10"
+    with pytest.raises(ValueError, match="fault must be one of"):
+        sweep.Scenario.parse("carpet+meteor")
+    for preset in sweep.FAULTS.values():  # every preset is a valid rhex_sim fault setting
+        plant = {k.removeprefix("fault."): v for k, v in preset.items()
+                 if k not in ("fault.imu_drop_rate", "fault.sensor_latency")}
+        PlantFaults.from_dict(plant)
+
+
+def _by_stamp(bag, topic):
+    """{stamp ns: (bag time ns, message)}"""
+    out = {}
+    with AnyReader([Path(bag)]) as r:
+        for c, t, raw in r.messages(connections=[c for c in r.connections if c.topic == topic]):
+            m = r.deserialize(raw, c.msgtype)
+            out[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = (t, m)
+    return out
+
+
+@pytest.fixture(scope="module")
+def latency_trial(tmp_path_factory):
+    bag = tmp_path_factory.mktemp("latency") / "bag"
+    s = run_trial(TrialOptions(single_process=True, bag=str(bag), after_flip=0.3,
+                               overrides={"rhex_sim": {"fault.sensor_latency": 0.005}}))
+    return s, bag
+
+
+def test_lockstep_latency_delivers_every_sample_late_and_the_loop_answers_each(latency_trial):
+    s, bag = latency_trial
+    imu, js, duty = (_by_stamp(bag, t) for t in ("/imu/data_raw", "/joint_states", "/motor/duty"))
+    truth = _by_stamp(bag, "/rhex/ground_truth")
+    assert len(imu) > 800 and set(imu) == set(js)
+    # Held back 5 ms, rounded up to 3 periods: recorded (sim clock) 6 ms after its stamp; truth is not delayed.
+    delays = np.array([t - stamp for stamp, (t, _) in imu.items() if stamp > 10**9])
+    assert np.median(delays) == pytest.approx(6e6, abs=0.5e6)
+    assert np.median([t - st for st, (t, _) in truth.items() if st > 10**9]) < 1e6
+    # every sample reaches the controller and is answered, none is skipped
+    stamps = np.array(sorted(imu))
+    assert np.diff(stamps).max() == 2_000_000
+    assert set(imu) <= set(duty)
+    assert s.success and s.thrusts == 1, s.message
+
+
+def test_imu_drops_are_seeded_and_the_simulator_does_not_wait_for_them(tmp_path):
+    runs = []
+    for i in range(2):
+        bag = tmp_path / f"drop{i}"
+        s = run_trial(TrialOptions(single_process=True, bag=str(bag), after_flip=0.3, seed=4,
+                                   overrides={"rhex_sim": {"fault.imu_drop_rate": 0.1}}))
+        imu, js, duty = (_by_stamp(bag, t) for t in ("/imu/data_raw", "/joint_states", "/motor/duty"))
+        dropped = {k for k in set(js) - set(imu) if k > 10**8}  # after the first command (0.1 s)
+        assert 0.07 < len(dropped) / len(js) < 0.13
+        assert not dropped & set(duty)  # nobody answers a sample the controller never saw ...
+        assert set(imu) <= set(duty)    # ... and every sample it saw is answered
+        runs.append((sorted(dropped)[:50], s.max_pitch, s.thrusts))
+    assert runs[0] == runs[1]  # same seed: the same samples dropped, the same trial
