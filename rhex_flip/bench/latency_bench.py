@@ -1,0 +1,253 @@
+"""Loop latency of the node suite at 500 Hz in real time: IMU sample stamp -> the duty that answers it.
+
+Run: ``python -m rhex_flip.bench.latency_bench [--duration 60] [--mode both|separate|single]``.
+
+The five nodes run in real time (rhex_sim clock_mode realtime, 500 Hz on the
+wall clock), first as five processes from the installed executables, then
+(the same run) in one process (trial.graph.InProcessGraph). A bench node
+subscribes imu/data_raw and motor/duty; MotorDuty.header.stamp is the stamp
+of the IMU sample it answers, so the latency of a sample is the receipt time
+of its duty here minus its stamp (both the system clock). After 1 s a
+SelfRight goal is sent (retried until accepted), so the run holds a flip:
+the LP cycles are in the figures, the rest is the robot standing.
+
+Printed per set-up: latency p50 / p99 / max over all answered samples and
+over the flip (goal to result), missed periods (IMU samples that no duty
+answered, plus the simulator's late ticks), and CPU per process from
+/proc/<pid>/stat over the measured window (in one process: that process,
+bench node included). Targets: p99 <= 2 ms, 0 missed periods, <= 100 % of
+one core in all for the five processes. Not a timed test: figures on a
+shared machine vary; --duration 5 is a smoke run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.action import ActionClient
+from sensor_msgs.msg import Imu
+from std_srvs.srv import Trigger
+
+from rhex_flip.nodes.base import make_executor
+from rhex_flip.nodes.clock_utils import stamp_ns
+from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, parameter_files
+from rhex_flip.trial.runner import _node_commands
+from rhex_flip_msgs.action import SelfRight
+from rhex_flip_msgs.msg import MotorDuty
+
+TICK = os.sysconf("SC_CLK_TCK")
+PERIOD_NS = 2_000_000
+
+
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process [s] (/proc/<pid>/stat fields 14, 15)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+@dataclass
+class Result:
+    setup: str
+    duration: float
+    samples: int = 0
+    answered: int = 0
+    missed_answers: int = 0
+    late_ticks: int = 0
+    latency_ms: dict = field(default_factory=dict)       # p50, p99, max over all
+    flip_latency_ms: dict = field(default_factory=dict)  # the same over the flip (goal to result)
+    flip: str = ""
+    cpu_percent: dict = field(default_factory=dict)      # process -> % of one core
+
+    @property
+    def missed(self) -> int:
+        return self.missed_answers + self.late_ticks
+
+
+class _Bench:
+    """The bench node: receipt times of duties, the IMU stamps, the goal, the sim's diagnostics."""
+
+    def __init__(self, context):
+        self.node = rclpy.create_node("latency_bench", context=context)
+        self.imu: list[int] = []
+        self.duty: dict[int, int] = {}  # stamp -> receipt time [ns], first answer
+        self.late_ticks = 0
+        self.node.create_subscription(Imu, "imu/data_raw", lambda m: self.imu.append(stamp_ns(m.header.stamp)), 100)
+        self.node.create_subscription(MotorDuty, "motor/duty", self.on_duty, 100)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diag, 100)
+        self.start = self.node.create_client(Trigger, "rhex_sim/start")
+        self.action = ActionClient(self.node, SelfRight, "self_right")
+        self.recording = False
+
+    def on_duty(self, m: MotorDuty):
+        if self.recording:
+            self.duty.setdefault(stamp_ns(m.header.stamp), time.time_ns())
+
+    def on_diag(self, m: DiagnosticArray):
+        for st in m.status:
+            if st.name.startswith("rhex_sim:"):
+                self.late_ticks = int({kv.key: kv.value for kv in st.values}.get("late_ticks", 0))
+
+
+def _spin_for(executor, seconds: float, until=lambda: False):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not until():
+        executor.spin_once(timeout_sec=0.01)
+    return until()
+
+
+def _measure(executor, bench: _Bench, duration: float, pids: dict, setup: str, sim_node=None) -> Result:
+    """Start the (paused) simulator, send the goal after 1 s, record `duration` seconds."""
+    if not _spin_for(executor, 60.0, lambda: bench.start.service_is_ready() and bench.action.server_is_ready()
+                     and bench.node.count_publishers("motor/duty") > 0 and bench.node.count_publishers("imu/data_raw") > 0):
+        raise RuntimeError(f"{setup}: the nodes did not come up")
+    _spin_for(executor, 0.5)  # let the remaining matching finish
+    fut = bench.start.call_async(Trigger.Request())
+    _spin_for(executor, 10.0, fut.done)
+    _spin_for(executor, 0.2)
+    late0 = bench.late_ticks if sim_node is None else sim_node.diag.counters.get("late_ticks", 0)
+    cpu0 = {n: cpu_seconds(p) for n, p in pids.items()}
+    t0_wall, t0 = time.time_ns(), time.monotonic()
+    bench.imu.clear()
+    bench.recording = True
+    goal = result = None
+    t_goal = t_result = None
+    next_goal = t0 + 1.0
+    while time.monotonic() - t0 < duration:
+        executor.spin_once(timeout_sec=0.01)
+        now = time.monotonic()
+        if goal is None and now >= next_goal and t_goal is None:
+            goal = bench.action.send_goal_async(SelfRight.Goal())
+        elif goal is not None and goal.done() and result is None:
+            if goal.result().accepted:
+                result, t_goal = goal.result().get_result_async(), time.time_ns()
+            else:
+                goal, next_goal = None, now + 0.2
+        elif result is not None and result.done() and t_result is None:
+            t_result = time.time_ns()
+    wall = time.monotonic() - t0
+    cpu = {n: 100.0 * (cpu_seconds(p) - cpu0[n]) / wall for n, p in pids.items()}
+    bench.recording = False
+    _spin_for(executor, 1.2)  # the last diagnostics
+    late = (bench.late_ticks if sim_node is None else sim_node.diag.counters.get("late_ticks", 0)) - late0
+    # Samples of the window whose answer had time to come (the last 20 ms excluded).
+    stamps = np.array(sorted(s for s in set(bench.imu) if t0_wall <= s <= t0_wall + int(wall * 1e9) - 20_000_000))
+    lat = np.array([bench.duty[s] - s for s in stamps if s in bench.duty]) * 1e-6
+    res = Result(setup, wall, samples=len(stamps), answered=len(lat), missed_answers=len(stamps) - len(lat),
+                 late_ticks=int(late), cpu_percent=cpu)
+    res.latency_ms = _percentiles(lat)
+    if t_goal is not None:
+        end = t_result or t0_wall + int(wall * 1e9)
+        flip = np.array([bench.duty[s] - s for s in stamps if t_goal <= s <= end and s in bench.duty]) * 1e-6
+        res.flip_latency_ms = _percentiles(flip)
+        if result is not None and result.done():
+            r = result.result().result
+            res.flip = f"{'flipped' if r.success else 'no flip'} ({r.thrusts} thrust(s), {r.message})"
+        else:
+            res.flip = "no result within the run"
+    else:
+        res.flip = "goal not accepted within the run"
+    return res
+
+
+def _percentiles(values) -> dict:
+    if len(values) == 0:
+        return {}
+    return {"p50": float(np.percentile(values, 50)), "p99": float(np.percentile(values, 99)),
+            "max": float(np.max(values))}
+
+
+def run_separate(duration: float) -> Result:
+    with tempfile.TemporaryDirectory(prefix="rhex_bench_") as tmp:
+        doc = graph_parameters(clock_mode="realtime")
+        commands = _node_commands(parameter_files("linoleum", doc, tmp))
+        procs = {}
+        try:
+            for name, cmd in commands.items():
+                log = open(Path(tmp) / f"{name}.log", "w")
+                procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ),
+                                               start_new_session=True)
+            context = rclpy.Context()
+            rclpy.init(context=context)
+            executor = make_executor(context)
+            bench = _Bench(context)
+            executor.add_node(bench.node)
+            pids = {n: p.pid for n, p in procs.items()}
+            pids["bench (this process)"] = os.getpid()
+            res = _measure(executor, bench, duration, pids, "5 processes")
+            dead = [n for n, p in procs.items() if p.poll() is not None]
+            if dead:
+                raise RuntimeError(f"node process(es) exited: {', '.join(dead)}")
+            bench.node.destroy_node()
+            context.try_shutdown()
+            return res
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    os.killpg(p.pid, signal.SIGINT)
+            for p in procs.values():
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+
+
+def run_single(duration: float) -> Result:
+    with InProcessGraph(clock_mode="realtime") as g:
+        bench = _Bench(g.context)
+        g.add_node(bench.node)
+        res = _measure(g.executor, bench, duration, {"one process (5 nodes + bench)": os.getpid()}, "1 process",
+                       sim_node=g.nodes["rhex_sim"])
+        bench.node.destroy_node()
+        return res
+
+
+def report(r: Result) -> str:
+    def lat(d):
+        return "-" if not d else f"{d['p50']:.3f} / {d['p99']:.3f} / {d['max']:.3f} ms"
+    nodes_cpu = sum(v for k, v in r.cpu_percent.items() if not k.startswith("bench"))
+    lines = [f"== {r.setup}, {r.duration:.1f} s real time at 500 Hz",
+             f"  samples {r.samples}, answered {r.answered}",
+             f"  latency p50 / p99 / max: {lat(r.latency_ms)}   (target p99 <= 2 ms)",
+             f"  during the flip:         {lat(r.flip_latency_ms)}   {r.flip}",
+             f"  missed periods: {r.missed} ({r.missed_answers} unanswered samples, {r.late_ticks} late sim ticks)"
+             f"   (target 0)",
+             "  CPU [% of one core]: " + ", ".join(f"{k} {v:.1f}" for k, v in r.cpu_percent.items()),
+             f"  CPU of the nodes in all: {nodes_cpu:.1f} %   (target <= 100 %)"]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="latency_bench", description=__doc__.split("\n")[0])
+    p.add_argument("--duration", type=float, default=60.0, help="[s] of measurement per set-up (default 60)")
+    p.add_argument("--mode", choices=("both", "separate", "single"), default="both")
+    p.add_argument("--json", action="store_true", help="also print the results as one JSON line, the last")
+    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.duration < 1.0:
+        print("latency_bench: --duration must be at least 1 s", file=sys.stderr)
+        return 2
+    results = []
+    if args.mode in ("both", "separate"):
+        results.append(run_separate(args.duration))
+        print(report(results[-1]), flush=True)
+    if args.mode in ("both", "single"):
+        results.append(run_single(args.duration))
+        print(report(results[-1]), flush=True)
+    if args.json:
+        print(json.dumps([dict(r.__dict__, missed=r.missed) for r in results]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
