@@ -211,3 +211,21 @@ def test_pre_impact_pose_front_leg_vertical():
     h = kin.toe_heights(R, fm.impact_pitch, z_b, gamma)
     assert h[2] == pytest.approx(0.0, abs=1e-9)
     assert np.allclose(h[:2], fm.cfg.impact_clearance, atol=1e-6) or np.all(h[:2] > 0.0)
+
+
+def test_max_thrust_relaxed_margin_keeps_thrusting():
+    """An unreachable tail-force margin empties T(q); relax_margin thrusts at the largest reachable F_zc."""
+    from rhex_flip.control.max_thrust import MaxThrust
+    a = 0.8
+    hip_z = (R.d + np.asarray(R.leg_offsets)) * math.sin(a) + R.h * math.cos(a)
+    gamma = np.arcsin(np.clip(hip_z / R.l, 0.0, 1.0))
+    gamma[1:] = 0.3
+    m = meas(0.0, a, 2.0, phi=np.repeat(kin.hip_angles(a, gamma), 2), contact=(True, False, False), stuck=True)
+    rear = np.array([True, False, False])
+    strict = MaxThrust(R, S, tail_force_margin=15.0, rear_tail_force_margin=500.0).thrust(m, rear, Phase.THRUST_II)
+    assert not strict.ok
+    relaxed = MaxThrust(R, S, tail_force_margin=15.0, rear_tail_force_margin=500.0,
+                        relax_margin=True).thrust(m, rear, Phase.THRUST_II)
+    assert relaxed.ok and relaxed.pair_torque[0] < 0.0 and 0.0 < relaxed.predicted_tail_normal_force < 500.0
+    low = MaxThrust(R, S, tail_force_margin=15.0, rear_tail_force_margin=45.0).thrust(m, rear, Phase.THRUST_II)
+    assert low.ok and low.predicted_tail_normal_force == pytest.approx(45.0)

@@ -70,18 +70,22 @@ def test_flips_in_one_thrust_and_lands_upright(surface):
     assert n == [1] * len(SEEDS)
 
 
-@pytest.mark.xfail(strict=True, reason="measured: the tail corner rises 63-78 mm during the flipping thrust "
-                   "(the compliant legs' stored energy throws the body); with a margin that keeps it "
-                   "down (>= 30 N) the thrust reaches only ~0.65 rad / ~12 J of the 17 J barrier")
+@pytest.mark.xfail(strict=True, reason="measured (10 seeds): the tail corner rises 73-77 mm during the flipping "
+                   "thrust, in Thrust II (rear toes alone; the compliant legs' stored energy throws the body); "
+                   "a margin that keeps it down (>= 30 N) stalls at ~0.65 rad / ~12 J of the 17 J barrier. "
+                   "MaxThrust(tail_force_margin=5, rear_tail_force_margin=45, relax_margin=True) flips "
+                   "linoleum 6/6 with 7-10 mm, but carpet and asphalt 0/6")
 def test_linoleum_tail_stays_down_during_thrust():
     logs, ok, _, _ = summary("linoleum")
     heights = per_trial_max(logs, tail_corner_height, in_thrust)
     assert all(ok) and max(heights) < 0.005, f"max tail corner height {np.round(np.array(heights) * 1000)} mm"
 
 
-@pytest.mark.xfail(strict=True, reason="measured: energy pumping raises the apex only slightly "
-                   "(0.69 -> ~0.75 rad over 3-5 thrusts), no flip; renewed thrust adds ~3 J per bounce "
-                   "against ~6 J lost in each collision")
+@pytest.mark.xfail(strict=True, reason="measured (10 seeds): pumping saturates at 12.0-12.3 J / apex 0.66-0.70 "
+                   "rad from the 2nd thrust on, no flip (17 J needed). Each collision (~11.2 J in, ~6 J of it "
+                   "kinetic) leaves ~3.2 J (pitch 0.15 rad, at rest) when the renewed thrust starts; it gets "
+                   "middle ~7 J + rear ~2.2 J of motor work (1st thrust: 11 + 3.6 J), the middle legs only "
+                   "over 0.15-0.48 rad and the sliding rear toes held by F_zc >= 15 N")
 def test_linoleum_scaled_flips_after_three_thrusts():
     _, ok, n, maxp = summary("linoleum_scaled")
     assert all(ok) and n == [3] * len(SEEDS), f"success {ok}, thrusts {n}, max pitch {np.round(maxp, 2)}"
@@ -117,9 +121,12 @@ def test_estimator_pitch_error_single_thrust():
     assert max(errs) < 0.05, f"errors {np.round(errs, 3)}"
 
 
-@pytest.mark.xfail(strict=True, reason="measured on linoleum: the detector switches 8-86 ms before the "
-                   "true rear-toe stick (front and middle truly off the ground); a higher threshold "
-                   "(30 rad/s^2) never switches and the flip fails")
+@pytest.mark.xfail(strict=True, reason="measured on linoleum (10 seeds): the detector switches 8-84 ms before "
+                   "the true rear-toe stick. In closed loop the stick is caused by the switch: with the sliding "
+                   "model's torques the rear toe sticks only near the apex (0.81-0.82 s, pitch ~0.9 rad, no flip); "
+                   "the stuck model's torques stick it 8 ms after the switch (one actuation period + toe "
+                   "dynamics). Arming later (stiction_pitch 0.7, jump 8 rad/s^2) gives -8 ms on 9 of 10 seeds "
+                   "but loses a flip on linoleum and 5 of 10 on carpet; a higher threshold (30) never switches")
 def test_stiction_switch_within_30ms_after_true_stick():
     for lg in summary("linoleum")[0]:
         t = lg.array("t")

@@ -38,7 +38,8 @@ class MaxThrust:
     """ThrustPolicy: tau* = argmax alpha_dd over T(q), by lp.solve(method)."""
 
     def __init__(self, robot: RobotParams, surface: SurfaceParams, method: str = "geometric",
-                 tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN):
+                 tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN,
+                 rear_tail_force_margin: float | None = None, relax_margin: bool = False):
         if method not in lp.METHODS:
             raise ValueError(f"LP method {method!r} must be one of {', '.join(lp.METHODS)}")
         self.robot, self.surface, self.method = robot, surface, method
@@ -49,6 +50,17 @@ class MaxThrust:
         # thrust, the tail still rising 6-9 cm late in the thrust; >= 30 N keeps
         # the tail down (< 3 mm) but the thrust stalls at ~0.65 rad / ~12 J.
         self.tail_force_margin = tail_force_margin
+        # Thrust II (only the rear toes down, 6 cm ahead of the tail): the margin when the rear legs
+        # push alone. None: the same as tail_force_margin.
+        self.rear_tail_force_margin = tail_force_margin if rear_tail_force_margin is None else rear_tail_force_margin
+        # relax_margin: when the margin is out of reach (T(q) with it empty), thrust with the largest
+        # tail force the other constraints allow instead of reporting ok=False (the machine then
+        # coasts). Off by default: measured on linoleum (10 seeds, margin 15 N) it lost one flip.
+        # With tail_force_margin 5, rear_tail_force_margin 45, relax_margin (6 seeds): linoleum
+        # flips 6/6 with the tail corner up only 7-10 mm (vs 73-77 mm) at 17.7-17.9 J, the rear
+        # toes alone pushing the body slowly over the top with the tail down; carpet and asphalt
+        # then fail 0/6 (apex 0.78-0.92 rad, tail 22-42 mm).
+        self.relax_margin = relax_margin
 
     def begin(self, m: Measurement, phase: Phase) -> None:
         pass
@@ -64,11 +76,18 @@ class MaxThrust:
                                      contact_model=MODEL_CODE[contact])
             lo, hi = lp.torque_box(self.robot, self.surface, m.pair_speed(), m.battery_voltage)
             problem = lp.thrust_problem(model, lo, hi)
-            if self.tail_force_margin and "F_zc>=0" in problem.names:
-                g0 = problem.g0.copy()
-                g0[problem.names.index("F_zc>=0")] -= self.tail_force_margin
-                problem = replace(problem, g0=g0)
-            res = lp.solve(problem, self.method)
+            rear_only = bool(active[0]) and not any(active[1:])
+            margin = self.rear_tail_force_margin if rear_only else self.tail_force_margin
+            if margin and "F_zc>=0" in problem.names:
+                res = lp.solve(_with_margin(problem, margin), self.method)
+                if not res.ok and self.relax_margin:
+                    # The margin is out of reach (T(q) with it is empty): keep the largest tail
+                    # force that the other constraints allow instead of stopping the thrust.
+                    reach = _max_tail_force(problem, self.method)
+                    if reach is not None and reach > 0.0:
+                        res = lp.solve(_with_margin(problem, min(margin, 0.99 * reach)), self.method)
+            else:
+                res = lp.solve(problem, self.method)
         except ModelInputError as exc:
             return ThrustCommand(np.zeros(3), ok=False, status=f"bad input: {exc}", contact_model=MODEL_CODE[contact])
         if not res.ok:
@@ -79,3 +98,20 @@ class MaxThrust:
                              contact_model=MODEL_CODE[contact], predicted_pitch_acceleration=float(res.alpha_dd),
                              predicted_tail_normal_force=float(res.forces.get("F_zc", np.nan)),
                              active_constraints=bits, solve_time=res.solve_time)
+
+
+def _with_margin(problem: lp.ThrustProblem, margin: float) -> lp.ThrustProblem:
+    """The problem with F_zc >= margin instead of F_zc >= 0."""
+    g0 = problem.g0.copy()
+    g0[problem.names.index("F_zc>=0")] -= margin
+    return replace(problem, g0=g0)
+
+
+def _max_tail_force(problem: lp.ThrustProblem, method: str) -> float | None:
+    """max F_zc over the torque box and the other constraints (None: none feasible)."""
+    k = problem.names.index("F_zc>=0")
+    keep = [i for i in range(len(problem.names)) if i != k]
+    sub = replace(problem, c0=float(problem.g0[k]), c=problem.G[k].copy(), G=problem.G[keep],
+                  g0=problem.g0[keep], names=tuple(problem.names[i] for i in keep))
+    res = lp.solve(sub, method)
+    return float(res.alpha_dd) if res.ok else None

@@ -70,6 +70,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
              seed: int = 1, t_max: float = 8.0, rest_time: float = 0.5, flip_config: FlipConfig = FlipConfig(),
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
              tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN,
+             rear_tail_force_margin: float | None = None, relax_margin: bool = False,
              sweep_config: SweepConfig | None = None) -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log.
 
@@ -81,7 +82,9 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     dt = sim_params.control_period
     est = AttitudeEstimator()
     det = StictionDetector(robot, surface)
-    policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin) if controller == "model_based" else OpenLoopSweep(sweep_config or SweepConfig())
+    policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin,
+                                                 rear_tail_force_margin=rear_tail_force_margin,
+                                                 relax_margin=relax_margin) if controller == "model_based" else OpenLoopSweep(sweep_config or SweepConfig())
     machine = FlipMachine(robot, surface, policy, flip_config)
     mapper = DutyMapper(robot)
     log = TrialLog()
