@@ -100,7 +100,7 @@ def _by_stamp(reader, topic):
 @pytest.fixture(scope="module")
 def killed_trial(tmp_path_factory):
     bag = tmp_path_factory.mktemp("kill") / "bag"
-    s = run_trial(TrialOptions(kill="thrust_optimizer@THRUST_I+0.5", bag=str(bag), after_flip=0.5))
+    s = run_trial(TrialOptions(kill="thrust_optimizer@THRUST_I+0.5", bag=str(bag)))
     return s, bag
 
 

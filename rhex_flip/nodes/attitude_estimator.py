@@ -97,10 +97,21 @@ class AttitudeEstimatorNode(Node):
 
     def publish(self, raw: Imu, e):
         w, x, y, z = e.q
+        att = Attitude(pitch=e.pitch, pitch_rate=e.pitch_rate, pitch_acceleration=e.pitch_acceleration,
+                       kinematic_reset=e.kinematic_reset)
+        att.header.stamp = raw.header.stamp
+        att.header.frame_id = self.frame
+        att.orientation.x, att.orientation.y, att.orientation.z, att.orientation.w = x, y, z, w
+        att.gyro_bias.x, att.gyro_bias.y, att.gyro_bias.z = (float(v) for v in e.bias)
+        self.pub_att.publish(att)
+        if self.pub_imu.get_subscription_count():  # the REP-145 output: built only for whoever listens
+            self.pub_imu.publish(self.imu_out(raw, att, e))
+
+    def imu_out(self, raw: Imu, att: Attitude, e) -> Imu:
         out = Imu()
         out.header.stamp = raw.header.stamp
         out.header.frame_id = raw.header.frame_id
-        out.orientation.x, out.orientation.y, out.orientation.z, out.orientation.w = x, y, z, w
+        out.orientation = att.orientation
         # Orientation variance: gyro random walk over ~1 s since the last reset, floor 1e-4 rad^2.
         var_o = max(1e-4, self.gyro_noise ** 2 * 1.0)
         out.orientation_covariance = [var_o, 0.0, 0.0, 0.0, var_o, 0.0, 0.0, 0.0, var_o]
@@ -111,14 +122,7 @@ class AttitudeEstimatorNode(Node):
         out.angular_velocity_covariance = [var_w, 0.0, 0.0, 0.0, var_w, 0.0, 0.0, 0.0, var_w]
         out.linear_acceleration = raw.linear_acceleration
         out.linear_acceleration_covariance = raw.linear_acceleration_covariance
-        self.pub_imu.publish(out)
-        att = Attitude(pitch=e.pitch, pitch_rate=e.pitch_rate, pitch_acceleration=e.pitch_acceleration,
-                       kinematic_reset=e.kinematic_reset)
-        att.header.stamp = raw.header.stamp
-        att.header.frame_id = self.frame
-        att.orientation = out.orientation
-        att.gyro_bias.x, att.gyro_bias.y, att.gyro_bias.z = (float(v) for v in e.bias)
-        self.pub_att.publish(att)
+        return out
 
 
 def main(args=None):

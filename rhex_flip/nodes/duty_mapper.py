@@ -3,7 +3,8 @@
 Subscribes rhex/hip_torque (HipTorque), joint_states (JointState, six hips),
 battery (BatteryState); publishes motor/duty (MotorDuty) once per torque
 command, stamped with the command's stamp, and zeros whenever the command is
-older than command_timeout (checked on every joint state and by a timer).
+older than command_timeout (checked on every joint state, answering it, once
+commands have come, and by a timer).
 Refused and counted in /diagnostics (the previous command stays, so a dead
 or confused optimizer ends in zero duty by the timeout): a command with NaN
 or Inf, a command stamped before the newest accepted one, hip speeds that
@@ -45,6 +46,7 @@ class DutyMapperNode(Node):
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(timeout / 2.0, self.on_watchdog)
         self._zeroed = False
+        self._had_command = False
         self.order = StampOrder(strict=False)  # an equal stamp is the same sample's command again
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
@@ -59,6 +61,7 @@ class DutyMapperNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_command(self, msgs, exact):
+        self._had_command = True
         cmd, joints = msgs["torque"], msgs["joints"]
         now = self.now()
         if joints is not None and not self.mapper.set_hip_speeds(joints.velocity, now):
@@ -75,8 +78,10 @@ class DutyMapperNode(Node):
 
     def on_joint_state(self, msg: JointState):
         self.sync.put("joints", stamp_ns(msg.header.stamp), msg, wall_ns())
-        # Commands stopped: answer every sample with zero duty (the watchdog).
-        if not self.mapper.command_fresh(self.now()):
+        # Commands stopped: answer every sample with zero duty (the watchdog). Before the first
+        # command nothing answers (the timer sends one zero): a sample then gets one answer, the
+        # optimizer's, so a lockstep simulator never steps on ahead of a controller still starting.
+        if self._had_command and not self.mapper.command_fresh(self.now()):
             self.publish(msg.header.stamp)
 
     def on_battery(self, msg: BatteryState):

@@ -286,7 +286,8 @@ class RhexSimNode(Node):
                                power_supply_technology=BatteryState.POWER_SUPPLY_TECHNOLOGY_NIMH)
             bat.header.stamp = stamp
             self.pub_bat.publish(bat)
-        self.pub_truth.publish(self.body_state(s, stamp))
+        if self.pub_truth.get_subscription_count():  # ground truth only for whoever listens (trials, tests)
+            self.pub_truth.publish(self.body_state(s, stamp))
         now = self.now_s()
         self._delay.append((now + self.latency - 1e-9, ns, js, imu))
         self._awaited = None
@@ -336,8 +337,13 @@ class RhexSimNode(Node):
         msg.velocity.x, msg.velocity.y, msg.velocity.z = (float(v) for v in g.velocity)
         w = g.angular_velocity
         msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (float(v) for v in w)
-        slip = np.where(g.toe_contact, getattr(g, "toe_slip_velocity", g.toe_slip_speed), np.nan).reshape(3, 2)
-        msg.toe_slip_velocity = [float(np.nanmean(r)) if np.any(np.isfinite(r)) else 0.0 for r in slip]
+        # per pair: the mean slip velocity of its touching toes, 0 when none touches
+        slip, touch = g.toe_slip_velocity.tolist(), g.toe_contact.tolist()
+        pairs = []
+        for i in (0, 2, 4):
+            v = [slip[k] for k in (i, i + 1) if touch[k]]
+            pairs.append(sum(v) / len(v) if v else 0.0)
+        msg.toe_slip_velocity = pairs
         return msg
 
     # -- reset service -----------------------------------------------------------------
