@@ -27,6 +27,7 @@ from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque, ToeContact
 
 CONTROLLERS = ("model_based", "open_loop")
+FEEDBACK_EVERY = 10  # action feedback every 10th control cycle (50 Hz) and at each phase change
 
 
 class _PendingGoal:
@@ -96,6 +97,7 @@ class ThrustOptimizerNode(Node):
         self.rate_lp = 0.0
         self.up_z = 1.0
         self.goal = None
+        self._fb_phase, self._fb_count = None, 0
         self._done_future = None
         self.action = ActionServer(self, SelfRight, "self_right", execute_callback=self.execute,
                                    goal_callback=self.on_goal, cancel_callback=lambda g: CancelResponse.ACCEPT)
@@ -167,8 +169,14 @@ class ThrustOptimizerNode(Node):
         self.publish(stamp, out)
         self.diag.tick()
         if self.goal is not None:
-            fb = SelfRight.Feedback(phase=int(out.phase), phase_name=out.phase.name, pitch=m.pitch, thrusts=out.thrust_count)
-            self.goal.publish_feedback(fb)
+            # feedback at every phase change and otherwise at FEEDBACK_EVERY-th samples (50 Hz): one more
+            # publication per 500 Hz cycle costs the loop latency; rhex/flip_state carries every cycle
+            self._fb_count += 1
+            if out.phase != self._fb_phase or self._fb_count >= FEEDBACK_EVERY:
+                self._fb_phase, self._fb_count = out.phase, 0
+                fb = SelfRight.Feedback(phase=int(out.phase), phase_name=out.phase.name, pitch=m.pitch,
+                                        thrusts=out.thrust_count)
+                self.goal.publish_feedback(fb)
             if self.goal.is_cancel_requested and not self.machine.done:
                 self.machine.cancel(m.t, "canceled")
         self.finish_if_done()
