@@ -139,8 +139,10 @@ def test_restarted_optimizer_rejoins_and_the_duty_mapper_follows_its_commands(ki
     new = sorted(k for k in torque_msgs if k > t_restart)
     assert len(new) > 200, "the restarted optimizer does not answer the samples"
     # Joining a running graph, its subscriptions match one by one (the simulator runs on meanwhile,
-    # answered with zero duty); once matched it answers every sample.
-    assert np.all(np.diff(new[50:]) == 2_000_000)
+    # answered with zero duty, and the new node's stamp sync falls back after its 1 s wait); from the
+    # new goal on (its first non-zero command) it answers every sample.
+    first_active = next(i for i, k in enumerate(new) if np.any(torque_msgs[k].motor_torque))
+    assert np.all(np.diff(new[first_active:]) == 2_000_000)
     v_times = np.array(sorted(bat))
     active = 0
     for k in new:
