@@ -4,13 +4,11 @@ Whatever is sent, nothing non-finite or out of range is published, and each
 refusal is counted in /diagnostics.
 """
 import math
-import subprocess
 
 import numpy as np
 import pytest
 import rclpy
 import yaml
-from rcl_interfaces.msg import ParameterType
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import BatteryState, Imu, JointState
@@ -329,3 +327,15 @@ def test_malformed_yaml_stops_the_executable_with_exit_2_and_a_clear_error(tmp_p
     proc = start_executable("duty_mapper", "--params-file", str(f))
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2 and "cannot start" in out, out
+
+
+@pytest.mark.parametrize("node_class, name, bad", [
+    (AttitudeEstimatorNode, "rest_gyro", 5.0), (ToeStictionDetectorNode, "contact_tolerance", -0.01),
+    (ThrustOptimizerNode, "tail_force_margin", 500.0), (RhexSimNode, "fault.imu_drop_rate", 1.5),
+    (RhexSimNode, "fault.sensor_latency", 0.5), (DutyMapperNode, "command_timeout", 0.0)])
+def test_every_node_rejects_an_out_of_range_run_time_parameter_and_keeps_the_old_value(node_class, name, bad):
+    with Harness(node_class) as h:
+        before = h.node.get_parameter(name).value
+        res = h.node.set_parameters([Parameter(name, value=bad)])[0]
+        assert not res.successful
+        assert h.node.get_parameter(name).value == before

@@ -41,7 +41,7 @@ from std_srvs.srv import Trigger
 
 from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.clock_utils import stamp_ns
-from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, parameter_files
+from rhex_flip.trial.graph import InProcessGraph, graph_parameters, parameter_files
 from rhex_flip.trial.runner import _node_commands
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import MotorDuty
