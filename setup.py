@@ -30,6 +30,7 @@ EXECUTABLES = {
     "flip_sweep": "rhex_flip.trial.sweep:main",
     "model_bench": "rhex_flip.bench.model_bench:main",
     "sim_bench": "rhex_flip.bench.sim_bench:main",
+    "latency_bench": "rhex_flip.bench.latency_bench:main",
 }
 
 setup(

@@ -64,6 +64,11 @@ class ThrustOptimizerNode(Node):
                                  "ground before the LP takes over", 0.0, 6.0),
             stale_timeout=declare(self, "stale_timeout", d.stale_timeout,
                                   "[s] a gap between measurements this long aborts the attempt", 0.004, 1.0),
+            land_margin=declare(self, "land_margin", d.land_margin,
+                                "[rad] past the end face's far-corner tip-over before the legs swing to the "
+                                "standing pose; braking them earlier rocks the robot back", 0.0, 1.5),
+            land_gain=declare(self, "land_gain", d.land_gain, "[-] share of leg_kp, leg_kd for the landing PD",
+                              0.0, 2.0),
         )
         d_s = SweepConfig()
         self.sweep_cfg = SweepConfig(

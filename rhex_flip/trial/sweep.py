@@ -345,7 +345,7 @@ def parse_args(argv):
     p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS),
                    help="comma-separated SURFACE[:CONTROLLER] (default: the 6 Table IV surfaces, "
                         "linoleum_scaled and linoleum:open_loop)")
-    p.add_argument("--faults", default="", help="comma-separated fault presets (" + ", ".join(FAULTS) + "; 'none' "
+    p.add_argument("--faults", default="", help="comma-separated fault presets (" + ", ".join(FAULTS).replace("%", "%%") + "; 'none' "
                                                "for no fault) crossed with every scenario (default: no fault)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--out", help="output folder (default trials/sweep_<time>)")
