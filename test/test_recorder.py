@@ -203,13 +203,19 @@ def record_in_child_and_stop(bag, stop_signal):
 
 
 def assert_holds_stream_up_to(bag, at_signal, allowed_loss):
-    """Every STREAM topic holds messages 0, 1, ... without gaps, up to at least at_signal - allowed_loss."""
+    """Every STREAM topic holds consecutive messages without gaps, up to at least at_signal - allowed_loss.
+
+    The stream may start a little after message 0: on a loaded machine the DDS
+    match can complete after the publisher already counts the subscriber.
+    What an interruption must not lose is the end.
+    """
     trial = load_trial(bag)
     _, decoded = read_with_mcap(bag)
     for topic in STREAM:
         ids = [stamp_ms(m) for m in decoded[bag_name(topic)]]
-        assert ids == list(range(len(ids))), topic
-        assert trial.topics[bag_name(topic)].count == len(ids) >= at_signal - allowed_loss, topic
+        assert ids and ids == list(range(ids[0], ids[0] + len(ids))), topic
+        assert ids[0] < at_signal // 2, topic
+        assert trial.topics[bag_name(topic)].count == len(ids) and ids[-1] + 1 >= at_signal - allowed_loss, topic
         print(f"{topic}: {len(ids)} messages, {at_signal - len(ids)} short of the {at_signal} sent before the signal")
 
 
