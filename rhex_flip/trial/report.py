@@ -166,7 +166,8 @@ def plot_pitch(trial: Trial, runs, origin: float, path: Path):
                               ("rhex/ground_truth", "ground truth", "--")):
         s = trial.get(key)
         if s is not None:
-            ax_p.plot(s["t"] - origin, s["pitch"], style, lw=1.2, label=label)
+            # unwrapped: a flip carries the pitch continuously past pi, not back to -pi
+            ax_p.plot(s["t"] - origin, np.unwrap(s["pitch"]), style, lw=1.2, label=label)
             ax_r.plot(s["t"] - origin, s["pitch_rate"], style, lw=1.2, label=label)
     for end_phase, color in ((FlipState.FLIPPED, "green"), (FlipState.ABORTED, "red")):
         start = next((s for s, _, p in runs if p == end_phase), None)
