@@ -23,6 +23,7 @@ EXECUTABLES = {
     "toe_stiction_detector": "rhex_flip.nodes.toe_stiction_detector:main",
     "thrust_optimizer": "rhex_flip.nodes.thrust_optimizer:main",
     "duty_mapper": "rhex_flip.nodes.duty_mapper:main",
+    "flip_controller": "rhex_flip.nodes.flip_controller:main",
     "flip_trial": "rhex_flip.trial.flip_trial:main",
     "flip_record": "rhex_flip.trial.recorder:main",
     "flip_report": "rhex_flip.trial.report:main",

@@ -172,25 +172,32 @@ def spin(executor, should_stop=lambda: False):
 
 def main_for(node_class, args=None) -> int:
     """Standard main(): init, build the node, spin; quiet on Ctrl-C; exit 2 on bad parameters."""
+    return main_for_all([node_class], args)
+
+
+def main_for_all(node_classes, args=None) -> int:
+    """main() for one or several nodes in one process, on one EventsExecutor."""
+    names = ", ".join(c.__name__ for c in node_classes)
     try:
         rclpy.init(args=args)
     except Exception as exc:  # e.g. a parameter file that is not valid YAML
-        print(f"[{node_class.__name__}] cannot start: cannot read the arguments or parameter files: {exc}",
-              file=sys.stderr)
+        print(f"[{names}] cannot start: cannot read the arguments or parameter files: {exc}", file=sys.stderr)
         return 2
-    node = None
+    nodes = []
     try:
-        node = node_class()
         executor = make_executor()
-        executor.add_node(node)
+        for node_class in node_classes:
+            try:
+                nodes.append(node_class())
+            except StartupError as exc:
+                print(f"[{node_class.__name__}] cannot start: {exc}", file=sys.stderr)
+                return 2
+            executor.add_node(nodes[-1])
         spin(executor)
-    except StartupError as exc:
-        print(f"[{node_class.__name__}] cannot start: {exc}", file=sys.stderr)
-        return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
