@@ -129,3 +129,19 @@ def test_pitch_from_leg_returns_none_without_a_solution():
 def test_bad_inputs_raise_model_input_error(call, name):
     with pytest.raises(ModelInputError, match=name):
         call()
+
+
+def test_pair_angles_are_circular_means_across_the_pi_seam():
+    from rhex_flip.model.kinematics import pair_angles
+    phi = [3.1, -3.1, 0.2, 0.4, -1.0, -1.0]  # the rear pair straddles +-pi
+    out = pair_angles(phi)
+    assert abs(abs(out[0]) - np.pi) < 1e-12 and out[1] == pytest.approx(0.3) and out[2] == pytest.approx(-1.0)
+
+
+def test_pitch_from_legs_is_the_highest_propping_pair():
+    from rhex_flip.model.kinematics import hip_angles, pitch_from_leg, pitch_from_legs
+    p = load_robot()
+    phi = np.repeat([hip_angles(0.0, [0.3])[0], hip_angles(0.3, [np.pi / 2])[0], hip_angles(0.25, [np.pi / 2])[0]], 2)
+    each = [pitch_from_leg(p, i, float(phi[2 * i])) for i in range(3)]
+    assert sum(a is not None for a in each) >= 2  # a real choice between pairs
+    assert pitch_from_legs(p, phi) == pytest.approx(max(a for a in each if a is not None), abs=1e-12)

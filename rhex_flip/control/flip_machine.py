@@ -62,8 +62,7 @@ class Measurement:
 
     def pair_angle(self) -> np.ndarray:
         """Mean hip angle of each pair (left and right legs move together)."""
-        return kin.wrap(np.arctan2(np.sin(self.hip_angle).reshape(3, 2).sum(1),
-                                   np.cos(self.hip_angle).reshape(3, 2).sum(1)))
+        return kin.pair_angles(self.hip_angle)
 
     def pair_speed(self) -> np.ndarray:
         return self.hip_speed.reshape(3, 2).mean(1)

@@ -38,8 +38,7 @@ class StictionDetector:
 
     def contacts(self, pitch: float, hip_angle6) -> np.ndarray:
         """Leg pairs that touch the ground with the tail corner on it (eq. 2 + toe height)."""
-        phi = np.asarray(hip_angle6, dtype=float).reshape(3, 2)
-        gamma = kin.toe_angles(pitch, np.arctan2(np.sin(phi).sum(1), np.cos(phi).sum(1)))
+        gamma = kin.toe_angles(pitch, kin.pair_angles(hip_angle6))
         _, z_b = kin.com_from_tail(self.robot, pitch)
         return kin.legs_in_contact(self.robot, pitch, z_b, gamma, tol=self.contact_tolerance)
 

@@ -143,3 +143,16 @@ def pitch_from_leg(p: RobotParams, leg: int, phi: float) -> float | None:
         return None
     return alpha
 
+
+
+def pair_angles(hip_angle6) -> np.ndarray:
+    """Hip angle of each leg pair (rear, middle, front): the circular mean of its left and right hips."""
+    phi = np.asarray(hip_angle6, dtype=float).reshape(3, 2)
+    return wrap(np.arctan2(np.sin(phi).sum(1), np.cos(phi).sum(1)))
+
+
+def pitch_from_legs(p: RobotParams, hip_angle6) -> float | None:
+    """Pitch with the tail and the highest-propping toe on the ground (the estimator's reset), or None."""
+    pair = pair_angles(hip_angle6)
+    values = [a for a in (pitch_from_leg(p, i, float(pair[i])) for i in range(3)) if a is not None]
+    return max(values) if values else None

@@ -65,11 +65,7 @@ class AttitudeEstimatorNode(Node):
             self.diag.error(f"joint state with {len(joints.position)} positions or non-finite ones: "
                             "no kinematic pitch", "rejected_joint_state")
             return None
-        phi = np.asarray(joints.position).reshape(3, 2)
-        pair = np.arctan2(np.sin(phi).sum(1), np.cos(phi).sum(1))
-        pitches = [kin.pitch_from_leg(self.robot, i, float(pair[i])) for i in range(3)]
-        pitches = [p for p in pitches if p is not None]
-        return max(pitches) if pitches else None
+        return kin.pitch_from_legs(self.robot, joints.position)
 
     def on_sample(self, msgs, exact):
         imu = msgs["imu"]

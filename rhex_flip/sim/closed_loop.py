@@ -51,15 +51,6 @@ class TrialLog:
         return np.asarray(self.columns[name])
 
 
-def kinematic_pitch(robot: RobotParams, hip_angle6) -> float | None:
-    """Pitch with the tail and the highest-propping toe on the ground (the estimator's reset)."""
-    phi = np.asarray(hip_angle6, dtype=float).reshape(3, 2)
-    pair = np.arctan2(np.sin(phi).sum(1), np.cos(phi).sum(1))
-    values = [kin.pitch_from_leg(robot, i, float(pair[i])) for i in range(3)]
-    values = [v for v in values if v is not None]
-    return max(values) if values else None
-
-
 def body_energy(robot: RobotParams, truth, z_rest: float) -> float:
     """Kinetic + potential energy of the body [J] (potential from the resting COM height)."""
     v = np.asarray(truth.velocity)
@@ -95,7 +86,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     finished = False
     while True:
         s = sim.sample()
-        e = est.update(s.gyro, s.accel, dt, kinematic_pitch(robot, s.hip_angle))
+        e = est.update(s.gyro, s.accel, dt, kin.pitch_from_legs(robot, s.hip_angle))
         c = det.update(e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle)
         m = Measurement(s.t, e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle, s.hip_velocity,
                         s.battery_voltage, c.in_contact, c.rear_toe_stuck)

@@ -258,7 +258,7 @@ def model_alpha_dd(robot: RobotParams, surface: SurfaceParams, s: Samples, k: in
         return None
     contact = s.in_contact[k]
     mode = dyn.Contact.STUCK_REAR if (s.stuck[k] and contact[0]) else dyn.Contact.SLIDING
-    pair_phi = kin.wrap(np.arctan2(np.sin(phi).reshape(3, 2).sum(1), np.cos(phi).reshape(3, 2).sum(1)))
+    pair_phi = kin.pair_angles(phi)
     try:
         gamma = kin.toe_angles(s.pitch[k], pair_phi)
         model = dyn.build(robot, surface, mode, s.pitch[k], s.pitch_rate[k], gamma, np.asarray(contact, dtype=bool))
