@@ -92,6 +92,7 @@ class TrialSource:
         self.pubs = {t: self.node.create_publisher(message_class(SUITE_TOPICS[t]), t, publisher_qos(t))
                      for t in topics}
         self.sent = {t: 0 for t in topics}
+        self.sent_at = {t: [] for t in topics}  # [s, the node clock, as the recorder's log time] of each publish
         self.ticks = 0
 
     def matched(self):
@@ -102,6 +103,7 @@ class TrialSource:
             if self.ticks % EVERY.get(topic, 1) == 0:
                 pub.publish(message(topic, self.ticks))
                 self.sent[topic] += 1
+                self.sent_at[topic].append(self.node.get_clock().now().nanoseconds * 1e-9)
         self.ticks += 1
 
     def run(self, executor, seconds, until=lambda: False):
@@ -134,7 +136,10 @@ def test_bag_holds_every_topic_at_its_rate_and_reads_back_with_rosbags_and_mcap(
     for topic, sent in source.sent.items():
         stats = trial.topics[bag_name(topic)]
         assert stats.count == sent, topic
-        assert stats.rate == pytest.approx(500 / EVERY.get(topic, 1), rel=0.02), topic
+        # The bag's rate is the rate sent (a wall-clock schedule: a stall on a loaded machine delays both)
+        at = source.sent_at[topic]
+        assert stats.rate == pytest.approx((len(at) - 1) / (at[-1] - at[0]), rel=0.02), topic
+        assert stats.rate == pytest.approx(500 / EVERY.get(topic, 1), rel=0.25), topic
     # Custom types decode with their values (rosbags, with the suite's typestore).
     torque, truth = trial.series["rhex/hip_torque"], trial.series["rhex/ground_truth"]
     k = np.arange(len(torque["t"]))

@@ -21,6 +21,7 @@ class Probe:
     def __init__(self, node, answer=None):
         self.node, self.answer = node, answer
         self.msgs = {"imu": [], "joints": [], "battery": [], "truth": []}
+        self.received = []  # [s, system clock] receipt time of each joint-state message
         node.create_subscription(Imu, "imu/data_raw", lambda m: self.msgs["imu"].append(m), 100)
         node.create_subscription(JointState, "joint_states", self.on_joints, 100)
         node.create_subscription(BatteryState, "battery", lambda m: self.msgs["battery"].append(m), 100)
@@ -29,6 +30,7 @@ class Probe:
 
     def on_joints(self, m):
         self.msgs["joints"].append(m)
+        self.received.append(time.time())
         if self.answer is not None:
             duty = MotorDuty(duty=self.answer(m))
             duty.header.stamp = m.header.stamp
@@ -49,6 +51,7 @@ def run_sim(mode, answer, duration, **params):
         counters = dict(sim.diag.counters)
         sim.destroy_node()
         probe_node.destroy_node()
+    probe.msgs["received"] = np.array(probe.received)
     return probe.msgs, counters
 
 
@@ -75,13 +78,19 @@ def test_lockstep_answer_drives_the_motors_one_period_later():
     assert np.all(effort[0.014] > 1.0)                   # positive duty: positive hip torque (eq. 14)
 
 
-def test_realtime_publishes_every_topic_at_500_hz():
-    msgs, _ = run_sim("realtime", lambda m: [0.0] * 6, 3.0)
-    for key in ("imu", "joints", "truth"):
-        t = stamps(msgs[key])
-        t = t[t > t[0] + 0.5]  # after start-up
-        rate = (len(t) - 1) / (t[-1] - t[0])
-        assert rate == pytest.approx(500.0, rel=0.1), (key, rate)  # wall-clock timer: allow a loaded machine
+def test_realtime_sim_time_keeps_up_with_the_wall_clock():
+    """Realtime: a sample every 2 ms of wall time, stamped when due; a late tick catches up, it does not slow down."""
+    msgs, counters = run_sim("realtime", lambda m: [0.0] * 6, 3.0)
+    t, received = stamps(msgs["joints"]), msgs["received"]
+    periods = np.round(np.diff(t) / 0.002)
+    np.testing.assert_allclose(np.diff(t), 0.002 * periods, atol=1e-6)  # on the 2 ms grid
+    assert periods.min() >= 1 and (periods - 1).sum() <= counters.get("skipped_periods", 0)  # gaps: only skips
+    assert (received - t).min() > -1e-3  # never out before it is due
+    wall = received[-1] - received[0]
+    assert wall > 2.0
+    assert t[-1] - t[0] == pytest.approx(wall, abs=0.06)  # sim time advanced with the wall clock (within a catch-up)
+    for key in ("imu", "truth"):  # every sample publishes all topics with the same stamp
+        assert np.array_equal(stamps(msgs[key]), t), key
 
 
 def test_watchdog_zeroes_a_duty_older_than_20_ms():
