@@ -116,6 +116,7 @@ def test_watchdog_zeroes_a_duty_older_than_20_ms():
             d = answer(m)
             if d is not None:
                 pub.publish(MotorDuty(duty=d))
+                state["last_sent"] = time.time()  # stamps are on the system clock too
         node.create_subscription(JointState, "joint_states", on_joints, 100)
         ex = make_executor(ctx)
         ex.add_node(sim)
@@ -128,7 +129,7 @@ def test_watchdog_zeroes_a_duty_older_than_20_ms():
     tau = np.array([e[1] for e in efforts])
     driven = t[tau > 1.0]
     assert driven.size > 10
-    last_cmd = t[150]  # the last duty answered the 150th sample
+    last_cmd = state["last_sent"]  # the last duty, sent in answer to the 150th sample (late, on a loaded machine)
     after = tau[t > last_cmd + 0.020 + 0.004]
     assert after.size > 50 and after.max() < 0.1, after.max()  # only the zero-duty (braking) torque acts
     assert trips >= 1
