@@ -14,12 +14,13 @@ S = load_surface("linoleum")
 
 class FakePolicy:
     def __init__(self, torque=(-6.0, -6.0, -6.0), ok=True):
-        self.torque, self.ok, self.begun = np.asarray(torque, float), ok, []
+        self.torque, self.ok, self.begun, self.phases = np.asarray(torque, float), ok, [], []
 
     def begin(self, m, phase):
         self.begun.append(phase)
 
     def thrust(self, m, active, phase):
+        self.phases.append(phase)
         return ThrustCommand(np.where(active, self.torque, 0.0), ok=self.ok)
 
 
@@ -86,8 +87,13 @@ def test_thrust_phases_ascent_apex_descent_collision_fallback():
     assert fm.phase == Phase.COLLISION
     out = fm.step(meas(t := t + 0.002, fm.impact_pitch - 0.06, 0.3, acc=80.0, contact=(True, True, True)))
     assert fm.phase == Phase.FALLBACK and out.thrust_count == 2 and pol.begun[-1] == Phase.FALLBACK
-    # The vertical front leg takes the impact passively: no front torque in the renewed thrust.
+    # The vertical front leg takes the impact passively: no front torque in the renewed thrust,
+    # in its first cycle and in every one after it.
     assert np.all(out.motor_torque[4:] == 0.0) and np.all(out.motor_torque[:4] < 0.0)
+    for _ in range(3):
+        out = fm.step(meas(t := t + 0.002, fm.impact_pitch, 1.0, contact=(True, True, True)))
+        assert fm.phase == Phase.FALLBACK and pol.phases[-1] == Phase.FALLBACK
+        assert np.all(out.motor_torque[4:] == 0.0) and np.all(out.motor_torque[:4] < 0.0)
 
 
 def test_fallback_reaches_down_with_legs_clear_of_the_ground():

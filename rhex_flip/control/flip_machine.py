@@ -280,7 +280,8 @@ class FlipMachine:
     def _on_thrust_ii(self, m):
         return self._thrust(m, Phase.THRUST_II)
 
-    _on_fallback = _on_thrust_ii
+    def _on_fallback(self, m):
+        return self._thrust(m, Phase.FALLBACK)
 
     def _on_ascent(self, m):
         if m.pitch_rate <= 0.0:
