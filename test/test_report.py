@@ -75,8 +75,9 @@ def test_report_of_a_simulated_flip_writes_figures_and_the_summary(tmp_path):
     summary = json.loads((bag / "summary.json").read_text())
     assert summary["success"] is True and summary["final_phase"] == "FLIPPED"
     assert summary["thrusts"] == 2
-    assert summary["max_pitch"] == pytest.approx(PITCH_KNOTS[1][-1])
-    assert summary["max_pitch_ground_truth"] == pytest.approx(PITCH_KNOTS[1][-1] + 0.01)
+    # up to FLIPPED (2.1 s, pitch 1.9 rad), not the landing after it (2.45 rad at the end)
+    assert summary["max_pitch"] == pytest.approx(1.9, abs=1e-3)
+    assert summary["max_pitch_ground_truth"] == pytest.approx(1.91, abs=1e-3)
     assert summary["flip_time"] == pytest.approx(2.1 - 0.1, abs=0.021)  # START -> FLIPPED, FlipState at 50 Hz
     assert summary["tail_lifted"] is True  # lifts at 0.8-0.85 s, inside THRUST_II
     assert summary["controller"] == "model_based"

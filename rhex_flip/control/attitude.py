@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import quaternion as quat
+from rhex_flip.model.dynamics import GRAVITY
 
-GRAVITY = 9.80665
+from . import quaternion as quat
 WORLD_Y = np.array([0.0, 1.0, 0.0])
 
 

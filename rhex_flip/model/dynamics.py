@@ -31,7 +31,7 @@ from . import kinematics as kin
 from .params import RobotParams, SurfaceParams
 from .validate import ModelInputError, params as check_params, scalar, vector
 
-GRAVITY = 9.81      # [m/s^2], the value the MuJoCo simulator uses
+GRAVITY = 9.81      # [m/s^2]: the one value of g (model, estimator, MuJoCo world)
 COND_MAX = 1e10     # 1-norm condition number of A above which it counts as singular
 LEG_NAMES = ("rear", "middle", "front")
 

@@ -20,12 +20,12 @@ from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
 from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
 from rhex_flip.control.stiction import StictionDetector
 from rhex_flip.model import kinematics as kin
+from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams, SurfaceParams
 
 from .sim_params import SimParams
 from .simulator import Simulator
 
-GRAVITY = 9.81
 UPRIGHT_TOLERANCE = 0.5   # [rad] the ROS trial's upright check: |alpha| > pi - this at the end
 
 

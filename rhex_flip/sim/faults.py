@@ -142,10 +142,7 @@ class FaultySimulator:
         emf = f.battery_emf(self._nominal_params.battery_voltage, t)
         if emf != self._emf:
             self._emf = emf
-            # The simulator reads the EMF from its settings (battery_resistance > 0: every step) and
-            # holds the supply otherwise: change both (the supply through its own gain update).
-            sim.sim_params = self._nominal_params.replace(battery_voltage=emf)
-            sim._set_supply(emf)
+            sim.set_battery_emf(emf)
 
     def step(self, duty6, dt: float | None = None) -> None:
         self._apply(self._sim.time)

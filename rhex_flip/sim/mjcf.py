@@ -24,6 +24,7 @@ solreffriction are used exactly as given (no max/solmix mixing of geom values).
 """
 from __future__ import annotations
 
+from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams, SurfaceParams
 
 from . import physical
@@ -40,7 +41,7 @@ def _f(*xs) -> str:
     return " ".join(repr(float(x)) for x in xs)
 
 
-def option_xml(sim: SimParams, gravity=(0.0, 0.0, -9.81)) -> str:
+def option_xml(sim: SimParams, gravity=(0.0, 0.0, -GRAVITY)) -> str:
     """The <option> element: integrator, friction cone, solver (sim.yaml).
 
     Island discovery is off: the robot and the floor are one island, so it
@@ -159,7 +160,7 @@ def build_mjcf(robot: RobotParams, surface: SurfaceParams, sim: SimParams) -> st
 
 
 def contact_probe_mjcf(robot: RobotParams, surface: SurfaceParams, sim: SimParams, kind: str,
-                       load: float, gravity=(0.0, 0.0, -9.81), pitch_inertia: float | None = None) -> str:
+                       load: float, gravity=(0.0, 0.0, -GRAVITY), pitch_inertia: float | None = None) -> str:
     """A calibration world with the robot's exact contact model, for stiction and incline checks.
 
     kind "body": the body's contact box alone, of mass ``load``; with

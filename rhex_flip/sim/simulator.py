@@ -301,6 +301,14 @@ class Simulator:
             acc += d.cfrc_ext[self._contact_bodies, 5]
         acc /= n
 
+    def set_battery_emf(self, emf: float) -> None:
+        """Change the pack's EMF [V] from now on (a battery sag); the supply follows at once.
+
+        With battery_resistance > 0 the supply is recomputed from the EMF every step anyway.
+        """
+        self.sim_params = self.sim_params.replace(battery_voltage=float(emf))
+        self._set_supply(float(emf))
+
     def _set_supply(self, v_s: float) -> None:
         gain, _ = physical.motor_coefficients(self.plant_robot, v_s)
         self.model.actuator_gainprm[:, 0] = gain * (1.0 + self.torque_error)

@@ -72,26 +72,35 @@ def tail_lifted(trial: Trial, runs) -> bool | None:
     return bool(np.any(thrusting & ~truth["tail_contact"].astype(bool)))
 
 
-def _max(series, field) -> float | None:
-    return None if series is None or np.all(np.isnan(series[field])) else float(np.nanmax(series[field]))
+def _max(series, field, until: float | None = None) -> float | None:
+    """Largest value of a field, over messages logged up to `until` [s] (None: all)."""
+    if series is None:
+        return None
+    values = series[field] if until is None else series[field][series["t"] <= until]
+    return None if values.size == 0 or np.all(np.isnan(values)) else float(np.nanmax(values))
 
 
 def summarize(trial: Trial) -> dict:
-    """The trial's outcome and its topics' counts and rates (times in s from the flip's start)."""
+    """The trial's outcome and its topics' counts and rates (times in s from the flip's start).
+
+    max_pitch is taken up to FLIPPED (the whole attempt when it never came), as
+    flip_trial reports it: the roll onto the belly afterwards is the landing.
+    """
     runs = phase_runs(trial)
     flip = trial.get("rhex/flip_state")
     t0 = flip_start(runs)
     origin = 0.0 if t0 is None else t0
     flipped = [s for s, _, p in runs if p == FlipState.FLIPPED]
-    max_pitch = _max(trial.get("rhex/attitude"), "pitch")
+    until = flipped[0] if flipped else None
+    max_pitch = _max(trial.get("rhex/attitude"), "pitch", until)
     if max_pitch is None:
-        max_pitch = _max(flip, "max_pitch")
+        max_pitch = _max(flip, "max_pitch", until)
     return {
         "bag": str(trial.path),
         "success": None if flip is None else bool(flipped),
         "thrusts": None if flip is None else int(np.max(flip["thrust_count"])),
         "max_pitch": max_pitch,
-        "max_pitch_ground_truth": _max(trial.get("rhex/ground_truth"), "pitch"),
+        "max_pitch_ground_truth": _max(trial.get("rhex/ground_truth"), "pitch", until),
         "flip_time": flipped[0] - t0 if flipped and t0 is not None else None,
         "tail_lifted": tail_lifted(trial, runs),
         "final_phase": PHASE_NAMES.get(runs[-1][2]) if runs else None,
