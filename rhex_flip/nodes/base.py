@@ -127,6 +127,7 @@ class Diagnostics:
         self.last_error = ""
         self._ticks = 0
         self._t0 = time.monotonic()
+        self._logged = -math.inf  # [s, monotonic] of the last error logged
         node.create_timer(period, self._publish)
 
     def tick(self):
@@ -137,10 +138,17 @@ class Diagnostics:
         self.counters[key] = self.counters.get(key, 0) + n
 
     def error(self, message: str, key: str = "errors"):
-        """Record an error: counted, kept as last_error, throttled to the log."""
+        """Record an error: counted, kept as last_error, logged at most once a second.
+
+        Throttled here: rclpy's throttle inspects the caller's frame and source file on
+        every call (~0.3 ms), which a node erring each 2 ms cycle cannot afford.
+        """
         self.count(key)
         self.last_error = message
-        self._node.get_logger().warn(message, throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now - self._logged >= 1.0:
+            self._logged = now
+            self._node.get_logger().warn(message)
 
     def _publish(self):
         now = time.monotonic()

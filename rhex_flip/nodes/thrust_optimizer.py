@@ -4,7 +4,7 @@ Each cycle (one per toe-contact estimate, paired by stamp with the attitude and
 joint states it came from) it steps rhex_flip.control.flip_machine with the
 model-based maximal-thrust policy (rhex_flip.control.max_thrust) or the
 paper's open-loop baseline, and publishes rhex/hip_torque and
-rhex/flip_state. Serves the self_right action (SelfRight). Stale or
+rhex/flip_state (when subscribed). Serves the self_right action (SelfRight). Stale or
 non-finite inputs give zero torque, flagged as a fallback; never NaN.
 """
 import math
@@ -175,7 +175,7 @@ class ThrustOptimizerNode(Node):
         self.diag.tick()
         if self.goal is not None:
             # feedback at every phase change and otherwise at FEEDBACK_EVERY-th samples (50 Hz): one more
-            # publication per 500 Hz cycle costs the loop latency; rhex/flip_state carries every cycle
+            # publication per 500 Hz cycle costs the loop latency; rhex/flip_state carries every cycle to whoever subscribes
             self._fb_count += 1
             if out.phase != self._fb_phase or self._fb_count >= FEEDBACK_EVERY:
                 self._fb_phase, self._fb_count = out.phase, 0
@@ -208,10 +208,11 @@ class ThrustOptimizerNode(Node):
         else:
             msg.status = "pd" if out.phase not in (Phase.IDLE, Phase.FLIPPED) else "idle"
         self.pub_torque.publish(msg)
-        st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
-                       max_pitch=out.max_pitch, controller=self.controller)
-        st.header.stamp = stamp
-        self.pub_state.publish(st)
+        if self.pub_state.get_subscription_count():  # a publication less per cycle when nobody records it
+            st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
+                           max_pitch=out.max_pitch, controller=self.controller)
+            st.header.stamp = stamp
+            self.pub_state.publish(st)
 
     def publish_safe(self, stamp):
         msg = HipTorque(fallback=True, status="invalid or stale inputs")
