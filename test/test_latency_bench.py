@@ -21,3 +21,12 @@ def test_latency_bench_refuses_a_too_short_run():
     out = subprocess.run([sys.executable, "-m", "rhex_flip.bench.latency_bench", "--duration", "0.1"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "--duration" in out.stderr
+
+
+def test_latency_bench_floor_runs_the_topology_with_empty_nodes():
+    out = subprocess.run([sys.executable, "-m", "rhex_flip.bench.latency_bench", "--duration", "2", "--mode", "floor",
+                          "--json"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    (r,) = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["setup"].startswith("floor") and r["samples"] > 500 and r["answered"] > 0.5 * r["samples"]
+    assert set(r["cpu_percent"]) >= {"attitude_estimator", "toe_stiction_detector", "thrust_optimizer", "duty_mapper"}

@@ -1,6 +1,6 @@
 """Loop latency of the node suite at 500 Hz in real time: IMU sample stamp -> the duty that answers it.
 
-Run: ``python -m rhex_flip.bench.latency_bench [--duration 60] [--mode both|separate|single]``.
+Run: ``python -m rhex_flip.bench.latency_bench [--duration 60] [--mode both|separate|single|floor]``.
 
 The five nodes run in real time (rhex_sim clock_mode realtime, 500 Hz on the
 wall clock), first as five processes from the installed executables, then
@@ -18,14 +18,20 @@ answered, plus the simulator's late ticks), and CPU per process from
 bench node included). Targets: p99 <= 2 ms, 0 missed periods, <= 100 % of
 one core in all for the five processes. Not a timed test: figures on a
 shared machine vary; --duration 5 is a smoke run.
+
+--mode floor measures what the five-process graph costs with nodes that
+compute nothing: the same topics, message types and subscriptions, each
+stand-in answering its primary input with an empty message of its output
+type (the simulator's stand-in publishes joint states and IMU samples at
+500 Hz, battery at 50 Hz, and times the duty that comes back). What the real
+nodes need beyond it is their own work; what it needs is the price of
+Python nodes passing messages through DDS on this machine.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -36,15 +42,17 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionClient
-from sensor_msgs.msg import Imu
+from rclpy.clock import Clock, ClockType
+from rclpy.time import Time
+from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_srvs.srv import Trigger
 
-from rhex_flip.nodes.base import make_executor
+from rhex_flip.nodes.base import make_executor, spin
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.trial.graph import InProcessGraph, graph_parameters, parameter_files
-from rhex_flip.trial.runner import _node_commands
+from rhex_flip.trial.runner import _node_commands, _start_processes, _stop_processes
 from rhex_flip_msgs.action import SelfRight
-from rhex_flip_msgs.msg import MotorDuty
+from rhex_flip_msgs.msg import Attitude, HipTorque, MotorDuty, ToeContact
 
 TICK = os.sysconf("SC_CLK_TCK")
 PERIOD_NS = 2_000_000
@@ -171,12 +179,8 @@ def run_separate(duration: float) -> Result:
     with tempfile.TemporaryDirectory(prefix="rhex_bench_") as tmp:
         doc = graph_parameters(clock_mode="realtime")
         commands = _node_commands(parameter_files("linoleum", doc, tmp))
-        procs = {}
+        procs = _start_processes(commands, Path(tmp))
         try:
-            for name, cmd in commands.items():
-                log = open(Path(tmp) / f"{name}.log", "w")
-                procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ),
-                                               start_new_session=True)
             context = rclpy.Context()
             rclpy.init(context=context)
             executor = make_executor(context)
@@ -192,15 +196,7 @@ def run_separate(duration: float) -> Result:
             context.try_shutdown()
             return res
         finally:
-            for p in procs.values():
-                if p.poll() is None:
-                    os.killpg(p.pid, signal.SIGINT)
-            for p in procs.values():
-                try:
-                    p.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            _stop_processes(procs)
 
 
 def run_single(duration: float) -> Result:
@@ -211,6 +207,112 @@ def run_single(duration: float) -> Result:
                        sim_node=g.nodes["rhex_sim"])
         bench.node.destroy_node()
         return res
+
+
+# The controller nodes' subscriptions and their one per-sample output (rhex/flip_state and imu/data
+# only go to subscribers, none here): name -> (primary (topic, type), other inputs, output).
+FLOOR_NODES = {
+    "attitude_estimator": (("imu/data_raw", Imu), [("joint_states", JointState)], ("rhex/attitude", Attitude)),
+    "toe_stiction_detector": (("rhex/attitude", Attitude), [("joint_states", JointState)],
+                              ("rhex/toe_contact", ToeContact)),
+    "thrust_optimizer": (("rhex/toe_contact", ToeContact),
+                         [("rhex/attitude", Attitude), ("joint_states", JointState), ("battery", BatteryState)],
+                         ("rhex/hip_torque", HipTorque)),
+    "duty_mapper": (("rhex/hip_torque", HipTorque), [("joint_states", JointState), ("battery", BatteryState)],
+                    ("motor/duty", MotorDuty)),
+}
+
+
+def floor_node(name: str) -> int:
+    """One stand-in controller node (a process of --mode floor): answers its primary input, keeps the others."""
+    (topic, msg_type), others, (out_topic, out_type) = FLOOR_NODES[name]
+    rclpy.init()
+    node = rclpy.create_node(name)
+    pub = node.create_publisher(out_type, out_topic, 10)
+    kept = {}
+
+    def answer(m):
+        out = out_type()
+        out.header.stamp = m.header.stamp
+        pub.publish(out)
+    node.create_subscription(msg_type, topic, answer, 10)
+    for t, ty in others:
+        node.create_subscription(ty, t, lambda m, t=t: kept.__setitem__(t, m), 10)
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        spin(executor)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def run_floor(duration: float) -> Result:
+    """The five-process graph with nodes that compute nothing (see the module's docstring)."""
+    with tempfile.TemporaryDirectory(prefix="rhex_floor_") as tmp:
+        procs = _start_processes({n: [sys.executable, "-m", "rhex_flip.bench.latency_bench", "--floor-node", n]
+                                  for n in FLOOR_NODES}, Path(tmp))
+        try:
+            return _measure_floor(duration, procs)
+        finally:
+            _stop_processes(procs)
+
+
+def _measure_floor(duration: float, procs: dict) -> Result:
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("rhex_sim_floor", context=context)
+        pub_js = node.create_publisher(JointState, "joint_states", 10)
+        pub_imu = node.create_publisher(Imu, "imu/data_raw", 10)
+        pub_bat = node.create_publisher(BatteryState, "battery", 10)
+        duty, sent, ticks = {}, [], []
+        node.create_subscription(MotorDuty, "motor/duty", lambda m: duty.setdefault(stamp_ns(m.header.stamp),
+                                                                                    time.time_ns()), 10)
+        names = [f"hip_{k}" for k in range(6)]
+
+        def tick():
+            ticks.append(time.monotonic_ns())
+            t = time.time_ns()
+            stamp = Time(nanoseconds=t).to_msg()
+            js = JointState(name=names, position=[0.0] * 6, velocity=[0.0] * 6, effort=[0.0] * 6)
+            js.header.stamp = stamp
+            imu = Imu()
+            imu.header.stamp = stamp
+            pub_js.publish(js)
+            pub_imu.publish(imu)
+            if len(ticks) % 10 == 0:
+                bat = BatteryState(voltage=24.0)
+                bat.header.stamp = stamp
+                pub_bat.publish(bat)
+            sent.append(t)
+        executor = make_executor(context)
+        executor.add_node(node)
+        if not _spin_for(executor, 60.0, lambda: all(node.count_subscribers(t) > 0 for t in
+                                                      ("joint_states", "imu/data_raw", "battery"))
+                         and node.count_publishers("motor/duty") > 0):
+            raise RuntimeError("floor: the stand-in nodes did not come up")
+        _spin_for(executor, 1.0)
+        node.create_timer(PERIOD_NS * 1e-9, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        _spin_for(executor, 1.0)
+        pids = {n: p.pid for n, p in procs.items()}
+        pids["rhex_sim stand-in (this process)"] = os.getpid()
+        cpu0 = {n: cpu_seconds(p) for n, p in pids.items()}
+        t0, sent[:], ticks[:] = time.monotonic(), [], []
+        _spin_for(executor, duration)
+        wall = time.monotonic() - t0
+        cpu = {n: 100.0 * (cpu_seconds(p) - cpu0[n]) / wall for n, p in pids.items()}
+        stamps = sent[:-10]  # the last 20 ms: answers may still be on the way
+        lat = np.array([duty[s] - s for s in stamps if s in duty]) * 1e-6
+        late = int(np.sum(np.diff(ticks) > 1.5 * PERIOD_NS)) if len(ticks) > 1 else 0
+        res = Result("floor: 5 processes, nodes that compute nothing", wall, samples=len(stamps), answered=len(lat),
+                     missed_answers=len(stamps) - len(lat), late_ticks=late, cpu_percent=cpu,
+                     flip="(no flip: nothing computes)")
+        res.latency_ms = _percentiles(lat)
+        node.destroy_node()
+        return res
+    finally:
+        context.try_shutdown()
 
 
 def report(r: Result) -> str:
@@ -231,9 +333,13 @@ def report(r: Result) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="latency_bench", description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=60.0, help="[s] of measurement per set-up (default 60)")
-    p.add_argument("--mode", choices=("both", "separate", "single"), default="both")
+    p.add_argument("--mode", choices=("both", "separate", "single", "floor"), default="both",
+                   help="floor: the five-process graph with nodes that compute nothing (the price of DDS)")
     p.add_argument("--json", action="store_true", help="also print the results as one JSON line, the last")
+    p.add_argument("--floor-node", choices=tuple(FLOOR_NODES), help=argparse.SUPPRESS)
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.floor_node:
+        return floor_node(args.floor_node)
     if args.duration < 1.0:
         print("latency_bench: --duration must be at least 1 s", file=sys.stderr)
         return 2
@@ -243,6 +349,9 @@ def main(argv=None) -> int:
         print(report(results[-1]), flush=True)
     if args.mode in ("both", "single"):
         results.append(run_single(args.duration))
+        print(report(results[-1]), flush=True)
+    if args.mode == "floor":
+        results.append(run_floor(args.duration))
         print(report(results[-1]), flush=True)
     if args.json:
         print(json.dumps([dict(r.__dict__, missed=r.missed) for r in results]))
