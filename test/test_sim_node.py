@@ -89,8 +89,9 @@ def test_realtime_sim_time_keeps_up_with_the_wall_clock():
     wall = received[-1] - received[0]
     assert wall > 2.0
     assert t[-1] - t[0] == pytest.approx(wall, abs=0.06)  # sim time advanced with the wall clock (within a catch-up)
-    for key in ("imu", "truth"):  # every sample publishes all topics with the same stamp
-        assert np.array_equal(stamps(msgs[key]), t), key
+    for key in ("imu", "truth"):  # every sample publishes all topics with the same stamp (the last ones
+        other = stamps(msgs[key])  # may still be in flight when the probe stops)
+        assert np.isin(other, t).all() and len(other) >= len(t) - 5, (key, len(other), len(t))
 
 
 def test_watchdog_zeroes_a_duty_older_than_20_ms():
