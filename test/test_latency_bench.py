@@ -30,3 +30,12 @@ def test_latency_bench_floor_runs_the_topology_with_empty_nodes():
     (r,) = json.loads(out.stdout.strip().splitlines()[-1])
     assert r["setup"].startswith("floor") and r["samples"] > 500 and r["answered"] > 0.5 * r["samples"]
     assert set(r["cpu_percent"]) >= {"attitude_estimator", "toe_stiction_detector", "thrust_optimizer", "duty_mapper"}
+
+
+def test_latency_bench_composed_runs_the_sim_and_flip_controller():
+    out = subprocess.run([sys.executable, "-m", "rhex_flip.bench.latency_bench", "--duration", "2", "--mode", "composed",
+                          "--json"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    (r,) = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["setup"].startswith("2 processes") and r["answered"] > 0.5 * r["samples"] > 250
+    assert {"rhex_sim", "flip_controller"} <= set(r["cpu_percent"])

@@ -1,10 +1,12 @@
 """Loop latency of the node suite at 500 Hz in real time: IMU sample stamp -> the duty that answers it.
 
-Run: ``python -m rhex_flip.bench.latency_bench [--duration 60] [--mode both|separate|single|floor]``.
+Run: ``python -m rhex_flip.bench.latency_bench [--duration 60] [--mode both|separate|single|composed|floor]``.
 
 The five nodes run in real time (rhex_sim clock_mode realtime, 500 Hz on the
 wall clock), first as five processes from the installed executables, then
-(the same run) in one process (trial.graph.InProcessGraph). A bench node
+(the same run) in one process (trial.graph.InProcessGraph); --mode composed
+runs rhex_sim and flip_controller (the robot's set-up: hardware driver and the
+composed controller) as two processes. A bench node
 subscribes imu/data_raw and motor/duty; MotorDuty.header.stamp is the stamp
 of the IMU sample it answers, so the latency of a sample is the receipt time
 of its duty here minus its stamp (both the system clock). After 1 s a
@@ -175,10 +177,14 @@ def _percentiles(values) -> dict:
             "max": float(np.max(values))}
 
 
-def run_separate(duration: float) -> Result:
+def run_separate(duration: float, composed: bool = False) -> Result:
+    """Five node processes or, composed, rhex_sim and flip_controller (the four controller nodes in one)."""
     with tempfile.TemporaryDirectory(prefix="rhex_bench_") as tmp:
         doc = graph_parameters(clock_mode="realtime")
         commands = _node_commands(parameter_files("linoleum", doc, tmp))
+        if composed:
+            sim = commands["rhex_sim"]
+            commands = {"rhex_sim": sim, "flip_controller": [str(Path(sim[0]).with_name("flip_controller")), *sim[1:]]}
         procs = _start_processes(commands, Path(tmp))
         try:
             context = rclpy.Context()
@@ -188,7 +194,8 @@ def run_separate(duration: float) -> Result:
             executor.add_node(bench.node)
             pids = {n: p.pid for n, p in procs.items()}
             pids["bench (this process)"] = os.getpid()
-            res = _measure(executor, bench, duration, pids, "5 processes")
+            res = _measure(executor, bench, duration, pids, "2 processes: rhex_sim + flip_controller" if composed
+                           else "5 processes")
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 raise RuntimeError(f"node process(es) exited: {', '.join(dead)}")
@@ -333,8 +340,9 @@ def report(r: Result) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="latency_bench", description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=60.0, help="[s] of measurement per set-up (default 60)")
-    p.add_argument("--mode", choices=("both", "separate", "single", "floor"), default="both",
-                   help="floor: the five-process graph with nodes that compute nothing (the price of DDS)")
+    p.add_argument("--mode", choices=("both", "separate", "single", "composed", "floor"), default="both",
+                   help="both: separate then single; composed: rhex_sim + flip_controller (2 processes); "
+                        "floor: the five-process graph with nodes that compute nothing (the price of DDS)")
     p.add_argument("--json", action="store_true", help="also print the results as one JSON line, the last")
     p.add_argument("--floor-node", choices=tuple(FLOOR_NODES), help=argparse.SUPPRESS)
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
@@ -349,6 +357,9 @@ def main(argv=None) -> int:
         print(report(results[-1]), flush=True)
     if args.mode in ("both", "single"):
         results.append(run_single(args.duration))
+        print(report(results[-1]), flush=True)
+    if args.mode == "composed":
+        results.append(run_separate(args.duration, composed=True))
         print(report(results[-1]), flush=True)
     if args.mode == "floor":
         results.append(run_floor(args.duration))
