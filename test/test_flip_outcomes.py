@@ -5,10 +5,8 @@ for several seeds (~0.3-0.6 s wall each). Rows the honest controller does not
 reach are marked xfail(strict=True) with the measured gap, so the gap stays
 visible and a fix shows up as an XPASS failure to be un-marked.
 
-TAIL_MARGIN: the LP's F_zc >= margin (MaxThrust.tail_force_margin). 15 N is
-the value the controller is run with (see the report in the commit log): with
-0 N linoleum flips in only 3 of 5 seeds; with >= 20-30 N the tail stays down
-but no surface flips (~12 J of the 17 J needed).
+The controller runs with its defaults (max_thrust.DEFAULT_TAIL_FORCE_MARGIN,
+the surfaces' stiction thresholds), as the ROS trials do.
 """
 import functools
 
@@ -22,14 +20,12 @@ from rhex_flip.sim.sim_params import load_sim_params
 R = load_robot()
 SP = load_sim_params()
 SEEDS = (1, 2, 3, 4, 5)
-TAIL_MARGIN = 15.0
 THRUST_PHASES = (4, 5, 10)
 
 
 @functools.lru_cache(maxsize=None)
 def trial(surface: str, seed: int, controller: str = "model_based"):
-    return run_flip(R, load_surface(surface), SP, controller=controller, seed=seed, t_max=5.0,
-                    tail_force_margin=TAIL_MARGIN)
+    return run_flip(R, load_surface(surface), SP, controller=controller, seed=seed, t_max=5.0)
 
 
 def tail_corner_height(log):
@@ -70,7 +66,7 @@ def test_flips_in_one_thrust_and_lands_upright(surface):
     assert n == [1] * len(SEEDS)
 
 
-@pytest.mark.xfail(strict=True, reason="measured (10 seeds): the tail corner rises 73-77 mm during the flipping "
+@pytest.mark.xfail(strict=True, reason="measured (10 seeds): the tail corner rises 78-83 mm during the flipping "
                    "thrust, in Thrust II (rear toes alone; the compliant legs' stored energy throws the body); "
                    "a margin that keeps it down (>= 30 N) stalls at ~0.65 rad / ~12 J of the 17 J barrier. "
                    "MaxThrust(tail_force_margin=5, rear_tail_force_margin=45, relax_margin=True) flips "
@@ -81,18 +77,19 @@ def test_linoleum_tail_stays_down_during_thrust():
     assert all(ok) and max(heights) < 0.005, f"max tail corner height {np.round(np.array(heights) * 1000)} mm"
 
 
-@pytest.mark.xfail(strict=True, reason="measured (10 seeds): pumping saturates at 12.0-12.3 J / apex 0.66-0.70 "
-                   "rad from the 2nd thrust on, no flip (17 J needed). Each collision (~11.2 J in, ~6 J of it "
-                   "kinetic) leaves ~3.2 J (pitch 0.15 rad, at rest) when the renewed thrust starts; it gets "
-                   "middle ~7 J + rear ~2.2 J of motor work (1st thrust: 11 + 3.6 J), the middle legs only "
-                   "over 0.15-0.48 rad and the sliding rear toes held by F_zc >= 15 N")
+@pytest.mark.xfail(strict=True, reason="measured (10 seeds): the apex grows from 0.70-0.77 rad to 0.82-0.92 rad "
+                   "on the 2nd thrust and then stalls (3-5 thrusts, no flip). The renewed thrusts reach "
+                   "15.7-19.6 J, above the 17 J tail-corner barrier, but the stuck rear toes push the body up "
+                   "off its tail instead of about it. Each collision leaves ~3 J (pitch 0.15 rad, at rest) "
+                   "when the renewed thrust starts, with the vertical front leg passive")
 def test_linoleum_scaled_flips_after_three_thrusts():
     _, ok, n, maxp = summary("linoleum_scaled")
     assert all(ok) and n == [3] * len(SEEDS), f"success {ok}, thrusts {n}, max pitch {np.round(maxp, 2)}"
 
 
 def test_linoleum_scaled_pumps_energy():
-    """What the pumping does reach: the first thrust fails and renewed thrusts follow it."""
+    """What the pumping does reach: the first thrust fails and renewed thrusts follow it (a third
+    thrust comes only after an apex above the one before)."""
     _, _, n, maxp = summary("linoleum_scaled")
     assert all(k >= 3 for k in n), f"thrusts {n}, max pitch {np.round(maxp, 2)}"
 
@@ -108,7 +105,7 @@ def test_open_loop_never_flips_on_linoleum():
 
 
 @pytest.mark.xfail(strict=True, reason="measured: no 3-thrust flip exists yet; through the scaled multi-"
-                   "thrust attempts the pitch error peaks at 0.040-0.055 rad (kinematic reset at impact "
+                   "thrust attempts the pitch error peaks at 0.039-0.083 rad (kinematic reset at impact "
                    "with compressed front legs)")
 def test_estimator_pitch_error_through_three_thrust_flip():
     logs, ok, n, _ = summary("linoleum_scaled")
@@ -121,12 +118,12 @@ def test_estimator_pitch_error_single_thrust():
     assert max(errs) < 0.05, f"errors {np.round(errs, 3)}"
 
 
-@pytest.mark.xfail(strict=True, reason="measured on linoleum (10 seeds): the detector switches 8-84 ms before "
+@pytest.mark.xfail(strict=True, reason="measured on linoleum (10 seeds): the detector switches 74-94 ms before "
                    "the true rear-toe stick. In closed loop the stick is caused by the switch: with the sliding "
                    "model's torques the rear toe sticks only near the apex (0.81-0.82 s, pitch ~0.9 rad, no flip); "
                    "the stuck model's torques stick it 8 ms after the switch (one actuation period + toe "
-                   "dynamics). Arming later (stiction_pitch 0.7, jump 8 rad/s^2) gives -8 ms on 9 of 10 seeds "
-                   "but loses a flip on linoleum and 5 of 10 on carpet; a higher threshold (30) never switches")
+                   "dynamics). The threshold is low (5 rad/s^2, control/stiction.py) because the switch "
+                   "decides the flip: 15 rad/s^2 switched 8-84 ms early with a full battery and missed at 21 V")
 def test_stiction_switch_within_30ms_after_true_stick():
     for lg in summary("linoleum")[0]:
         t = lg.array("t")

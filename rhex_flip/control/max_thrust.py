@@ -23,10 +23,13 @@ from .flip_machine import Measurement, Phase, ThrustCommand
 
 # [N] F_zc >= this instead of >= 0: measured on the MuJoCo RHex, a binding F_zc = 0
 # lets the compliant legs' stored energy lift the tail and flips fail on 2 of 5
-# seeds; 15 N (18 % of the weight) flips 5 of 5 on linoleum, carpet, asphalt and
-# packed dirt; >= 30 N keeps the tail down but no thrust then reaches the 17 J
-# barrier (test/test_flip_outcomes.py documents the measured gap).
-DEFAULT_TAIL_FORCE_MARGIN = 15.0
+# seeds; >= 30 N keeps the tail down but no thrust then reaches the 17 J barrier
+# (test/test_flip_outcomes.py documents the measured gap). Chosen for a battery
+# that sags: closed loop (run_flip), seeds 101-110, the six Table IV surfaces at
+# 21 and 23.5 V, stiction jump 5 rad/s^2: 10 N flips 120/120, and every margin
+# from 8 to 12 N flips carpet and linoleum 10/10 at 21 V (13 N: 9, 14 N: 8, 15 N:
+# 1 on carpet). The earlier 15 N (5 seeds at 23.5 V) flips 13 of 60 at 21 V.
+DEFAULT_TAIL_FORCE_MARGIN = 10.0
 
 # HipTorque.MODEL_* and ACTIVE_* values (rhex_flip_msgs/msg/HipTorque.msg).
 MODEL_CODE = {dyn.Contact.FREE: 1, dyn.Contact.SLIDING: 2, dyn.Contact.STUCK_REAR: 3}
@@ -44,11 +47,8 @@ class MaxThrust:
             raise ValueError(f"LP method {method!r} must be one of {', '.join(lp.METHODS)}")
         self.robot, self.surface, self.method = robot, surface, method
         # F_zc >= margin instead of >= 0 (15): the rigid model does not see the
-        # compliant legs' stored energy, so a binding F_zc = 0 lets the tail lift.
-        # Measured on the MuJoCo sim (5 seeds): 0 N flips linoleum 3/5 (tail up
-        # 5-9 cm); 15 N flips linoleum, carpet, asphalt, packed dirt 5/5 in one
-        # thrust, the tail still rising 6-9 cm late in the thrust; >= 30 N keeps
-        # the tail down (< 3 mm) but the thrust stalls at ~0.65 rad / ~12 J.
+        # compliant legs' stored energy, so a binding F_zc = 0 lets the tail lift
+        # (see DEFAULT_TAIL_FORCE_MARGIN for the measurements).
         self.tail_force_margin = tail_force_margin
         # Thrust II (only the rear toes down, 6 cm ahead of the tail): the margin when the rear legs
         # push alone. None: the same as tail_force_margin.

@@ -7,6 +7,16 @@ a sharp rise of the (filtered) pitch acceleration marks the rear toes
 sticking. The arming pitch and the rise threshold are hand-tuned per surface
 (config/surfaces/*.yaml: stiction_pitch, stiction_alpha_dd_jump), as in the
 paper.
+
+Why a low rise threshold (5 rad/s^2, every surface): on the simulated RHex,
+with the sliding-toe model's torques the rear toes slide on to near the apex
+and the thrust dies (~13 J of the 17 J barrier at 21 V); the stuck-toe model's
+torques stick them within ~8 ms. So the switch, not the detector's patience,
+decides the flip. 15 rad/s^2 is reached only with a full battery (at 21 V the
+rise peaks ~14): closed loop, seeds 101-110, six surfaces, tail margin 10 N,
+it flips 115/120 at 21 V (carpet 5/10); 5 rad/s^2 flips 120/120 at 21 and
+23.5 V. The cost: the switch comes earlier still before the true stick
+(test_flip_outcomes keeps that gap as an expected failure).
 """
 from __future__ import annotations
 
