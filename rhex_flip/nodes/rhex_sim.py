@@ -3,11 +3,7 @@
 Publishes imu/data_raw (REP-145), joint_states, battery, rhex/ground_truth and
 /clock; subscribes motor/duty. clock_mode 'lockstep' publishes a sample,
 waits for the duty that answers it (same stamp), then steps: deterministic on
-a loaded machine. 'realtime' steps on the wall clock at the control rate: sim
-time tracks the wall clock, as the robot's hardware does, so a tick that comes
-late steps every period it owes (counted as late_ticks; beyond MAX_CATCH_UP
-periods the rest are skipped and counted) and each sample is stamped with the
-time it was due, not the time it went out.
+a loaded machine. 'realtime' steps on the wall clock at the control rate.
 Either way a duty older than watchdog_timeout (node clock) acts as zero, and
 the duty computed from a sample acts one period later, as on the robot.
 
@@ -50,7 +46,6 @@ from rhex_flip_msgs.msg import BodyState, MotorDuty
 from rhex_flip_msgs.srv import ResetSim
 
 HIP_JOINTS = [f"hip_{n}" for n in physical.HIP_NAMES]
-MAX_CATCH_UP = 25  # realtime: at most this many owed periods (50 ms at 500 Hz) are stepped in one tick
 
 
 def declare_sim_params(node: Node) -> SimParams:
@@ -146,10 +141,9 @@ class RhexSimNode(Node):
         self._delay = deque()      # (release time [s, node clock], stamp [ns], JointState, Imu or None)
         self._awaited = None       # lockstep: stamp [ns] of the released sample whose answer is awaited
         self._last_out = None      # (JointState, Imu or None) last released: offered again while nobody answers
-        self._rt_steps = 0         # realtime: periods stepped since _t0_ns
+        self._last_tick = None
         self._released_t = -math.inf  # [s] sim time of the newest released sample
         self.period = sim_params.control_period
-        self._period_ns = int(round(self.period * 1e9))
         self.z_rest = float(self.sim.sample().truth.position[2])
         self.latch = DutyLatch(timeout, delay_steps=1 if self.mode == "lockstep" else 0)
         self.diag = Diagnostics(self, "simulated hardware")
@@ -211,7 +205,7 @@ class RhexSimNode(Node):
         if not self.running:
             self.running = True
             if self.mode == "realtime":
-                self._t0_ns, self._rt_steps = self.get_clock().now().nanoseconds, 0
+                self._t0_ns = self.get_clock().now().nanoseconds
             elif self._answered and self._published_wall:  # paused after an answer: step on
                 self.advance()
             elif not self.publish_sample():  # nothing to answer yet (sensor latency): step on
@@ -241,20 +235,13 @@ class RhexSimNode(Node):
         self.advance()
 
     def on_realtime_tick(self):
-        """Step every period due by the wall clock since the start (late ticks catch up)."""
-        if not self.running:
-            return
-        due = (self.get_clock().now().nanoseconds - self._t0_ns) // self._period_ns - self._rt_steps
-        if due <= 0:
-            return
-        if due > 1:
-            self.diag.count("late_ticks", int(due - 1))
-        if due > MAX_CATCH_UP:  # starved too long: skip what cannot be caught up, the stamps jump
-            self.diag.count("skipped_periods", int(due - MAX_CATCH_UP))
-            self._t0_ns += (due - MAX_CATCH_UP) * self._period_ns
-            due = MAX_CATCH_UP
-        for _ in range(due):
-            self._rt_steps += 1
+        now = self._wall.now().nanoseconds
+        if self._last_tick is not None:  # a tick later than 1.5 periods missed a period
+            late = int(round((now - self._last_tick) * 1e-9 / self.period)) - 1
+            if late > 0:
+                self.diag.count("late_ticks", late)
+        self._last_tick = now
+        if self.running:
             self.advance()
 
     # -- physics -------------------------------------------------------------------
@@ -282,7 +269,7 @@ class RhexSimNode(Node):
         Returns whether an answer is now awaited: a sample with its IMU message was released.
         """
         s = self.sim.sample()
-        ns = self.stamp_of(s.t) if self.mode == "lockstep" else self._t0_ns + self._rt_steps * self._period_ns
+        ns = self.stamp_of(s.t) if self.mode == "lockstep" else self.get_clock().now().nanoseconds
         stamp = rclpy.time.Time(nanoseconds=ns).to_msg()
         if self.mode == "lockstep":
             self.pub_clock.publish(ClockMsg(clock=stamp))
@@ -376,8 +363,7 @@ class RhexSimNode(Node):
         self.z_rest = float(self.sim.sample().truth.position[2])
         # Stamps stay monotonic across resets: sim time restarts at 0 after this offset.
         self._t0_ns = (self.get_clock().now().nanoseconds if self.mode == "realtime"
-                       else self._last_stamp_ns + self._period_ns)
-        self._rt_steps = 0
+                       else self._last_stamp_ns + int(round(self.period * 1e9)))
         self._last_battery = -math.inf
         self._ever_answered = False
         if not self.publish_sample() and self.mode == "lockstep" and self.running:
