@@ -1,10 +1,10 @@
 """flip_controller: the four on-robot controller nodes in one process.
 
 attitude_estimator, toe_stiction_detector, thrust_optimizer and duty_mapper,
-unchanged, on one EventsExecutor. Measured by latency_bench, one process
-answers an IMU sample in 1.1 ms p50 / 1.3 ms p99 at 72 % of a core, where five
-processes need 2.4 / 5.3 ms and 139 %: most of the difference is the cost of
-sending through DDS. The recommended way to run the controller on the robot;
+unchanged, on one EventsExecutor. Measured by latency_bench (README, Results),
+it answers at about half the latency and CPU of four processes: most of the
+difference is the cost of sending through DDS. The recommended way to run the
+controller on the robot;
 parameters are given per node as usual (--params-file with node sections, or /**).
 """
 from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorNode
