@@ -39,13 +39,23 @@ from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.sim import physical
 from rhex_flip.sim.closed_loop import body_energy
 from rhex_flip.sim.duty_latch import DutyLatch
-from rhex_flip.sim.faults import FaultySimulator, PlantFaults
+from rhex_flip.sim.faults import RANGES as FAULT_RANGES, FaultySimulator, PlantFaults
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
 from rhex_flip_msgs.msg import BodyState, MotorDuty
 from rhex_flip_msgs.srv import ResetSim
 
 HIP_JOINTS = [f"hip_{n}" for n in physical.HIP_NAMES]
+FAULT_DESCRIPTIONS = {  # the scalar fault.* parameters (their ranges: faults.RANGES)
+    "gyro_bias_time": "[s] sim time of the gyro bias step",
+    "battery_drop": "[V] battery EMF drop from fault.battery_drop_time",
+    "battery_drop_time": "[s] sim time of the battery drop",
+    "friction_scale": "[-] factor on the plant's mu_t everywhere (the controller keeps its own)",
+    "friction_step_x": "[m] world x from which fault.friction_step_scale applies",
+    "friction_step_scale": "[-] mu_t factor beyond fault.friction_step_x",
+    "friction_sine_amplitude": "[-] relative amplitude of the sinusoidal mu_t",
+    "friction_sine_wavelength": "[m] wavelength of the sinusoidal mu_t",
+}
 
 
 def declare_sim_params(node: Node) -> SimParams:
@@ -70,30 +80,14 @@ def declare_sim_params(node: Node) -> SimParams:
 
 
 def declare_faults(node: Node) -> PlantFaults:
-    """fault.* plant faults (rhex_flip.sim.faults), each validated with its range."""
+    """fault.* plant faults (rhex_flip.sim.faults), declared with the core's ranges (faults.RANGES)."""
     d = PlantFaults()
-    values = dict(
-        gyro_bias_step=declare(node, "fault.gyro_bias_step", list(d.gyro_bias_step),
-                               "[rad/s] gyro bias step (base_link x, y, z; pitch is y) from fault.gyro_bias_time"),
-        gyro_bias_time=declare(node, "fault.gyro_bias_time", d.gyro_bias_time,
-                               "[s] sim time of the gyro bias step", 0.0, 1e6),
-        battery_drop=declare(node, "fault.battery_drop", d.battery_drop,
-                             "[V] battery EMF drop from fault.battery_drop_time", 0.0, 50.0),
-        battery_drop_time=declare(node, "fault.battery_drop_time", d.battery_drop_time,
-                                  "[s] sim time of the battery drop", 0.0, 1e6),
-        friction_profile=declare(node, "fault.friction_profile", d.friction_profile,
-                                 "toe friction along the ground: 'none', 'step' or 'sine'"),
-        friction_scale=declare(node, "fault.friction_scale", d.friction_scale,
-                               "[-] factor on the plant's mu_t everywhere (the controller keeps its own)", 0.01, 10.0),
-        friction_step_x=declare(node, "fault.friction_step_x", d.friction_step_x,
-                                "[m] world x from which fault.friction_step_scale applies", -1e3, 1e3),
-        friction_step_scale=declare(node, "fault.friction_step_scale", d.friction_step_scale,
-                                    "[-] mu_t factor beyond fault.friction_step_x", 0.01, 10.0),
-        friction_sine_amplitude=declare(node, "fault.friction_sine_amplitude", d.friction_sine_amplitude,
-                                        "[-] relative amplitude of the sinusoidal mu_t", 0.0, 0.99),
-        friction_sine_wavelength=declare(node, "fault.friction_sine_wavelength", d.friction_sine_wavelength,
-                                         "[m] wavelength of the sinusoidal mu_t", 0.01, 1e3),
-    )
+    values = {"gyro_bias_step": declare(node, "fault.gyro_bias_step", list(d.gyro_bias_step),
+                                        "[rad/s] gyro bias step (base_link x, y, z; pitch is y) from fault.gyro_bias_time"),
+              "friction_profile": declare(node, "fault.friction_profile", d.friction_profile,
+                                          "toe friction along the ground: 'none', 'step' or 'sine'")}
+    for name, description in FAULT_DESCRIPTIONS.items():
+        values[name] = declare(node, f"fault.{name}", getattr(d, name), description, *FAULT_RANGES[name])
     try:
         return PlantFaults.from_dict(values)
     except ParameterError as exc:

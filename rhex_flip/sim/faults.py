@@ -41,6 +41,11 @@ from rhex_flip.model.params import ParameterError, _check
 from . import physical
 
 PROFILES = ("none", "step", "sine")
+GYRO_BIAS_LIMIT = 10.0  # [rad/s] |each component| of gyro_bias_step
+# Allowed [lo, hi] of the scalar settings: PlantFaults validates with it and rhex_sim declares fault.* with it.
+RANGES = {"gyro_bias_time": (0.0, 1e6), "battery_drop": (0.0, 50.0), "battery_drop_time": (0.0, 1e6),
+          "friction_scale": (0.01, 10.0), "friction_step_x": (-1e3, 1e3), "friction_step_scale": (0.01, 10.0),
+          "friction_sine_amplitude": (0.0, 0.99), "friction_sine_wavelength": (0.01, 1e3)}
 
 
 @dataclass(frozen=True)
@@ -63,13 +68,10 @@ class PlantFaults:
         if not isinstance(bias, (list, tuple)) or len(bias) != 3:
             raise ParameterError(f"parameter 'fault.gyro_bias_step' = {bias!r} must be 3 numbers (x, y, z) [rad/s]")
         object.__setattr__(self, "gyro_bias_step",
-                           tuple(_check(f"fault.gyro_bias_step[{i}]", v, -10.0, 10.0) for i, v in enumerate(bias)))
-        for name, lo, hi, lo_open in (("gyro_bias_time", 0.0, 1e6, False), ("battery_drop", 0.0, 50.0, False),
-                                      ("battery_drop_time", 0.0, 1e6, False), ("friction_scale", 0.0, 10.0, True),
-                                      ("friction_step_x", -1e3, 1e3, False), ("friction_step_scale", 0.0, 10.0, True),
-                                      ("friction_sine_amplitude", 0.0, 0.99, False),
-                                      ("friction_sine_wavelength", 0.0, 1e3, True)):
-            object.__setattr__(self, name, _check(f"fault.{name}", getattr(self, name), lo, hi, lo_open=lo_open))
+                           tuple(_check(f"fault.gyro_bias_step[{i}]", v, -GYRO_BIAS_LIMIT, GYRO_BIAS_LIMIT)
+                                 for i, v in enumerate(bias)))
+        for name, (lo, hi) in RANGES.items():
+            object.__setattr__(self, name, _check(f"fault.{name}", getattr(self, name), lo, hi))
         if self.friction_profile not in PROFILES:
             raise ParameterError(f"parameter 'fault.friction_profile' = {self.friction_profile!r} "
                                  f"must be one of {', '.join(PROFILES)}")
