@@ -88,9 +88,10 @@ def test_realtime_steps_on_the_wall_clock_and_counts_what_it_misses():
     assert lag.min() > -1e-3 and np.median(lag) < 0.005  # stamped on the wall clock when taken
     ticks = len(t) - 1 + counters.get("late_ticks", 0)
     assert ticks == pytest.approx((t[-1] - t[0]) / 0.002, rel=0.05), (len(t), counters)
-    for key in ("imu", "truth"):  # every sample publishes all topics with the same stamp (the last ones
-        other = stamps(msgs[key])  # may still be in flight when the probe stops)
-        assert np.isin(other, t).all() and len(other) >= len(t) - 5, (key, len(other), len(t))
+    for key in ("imu", "truth"):  # every sample publishes all topics with the same stamp (the last few of
+        other = stamps(msgs[key])  # either topic may still be in flight when the probe stops)
+        end = min(t[-1], other[-1])
+        assert np.array_equal(other[other <= end], t[t <= end]) and abs(len(other) - len(t)) <= 5, (key, len(other), len(t))
 
 
 def test_watchdog_zeroes_a_duty_older_than_20_ms():

@@ -99,12 +99,19 @@ class StampOrder:
     """Refuses a sample stamped before the newest accepted one (or, strict, at the same time).
 
     A node whose core integrates or filters over time must not be fed an
-    out-of-order or repeated sample: accept() says whether to use it.
+    out-of-order or repeated sample: accept() says whether to use it. A
+    repeat (repeats()) is the newest sample offered again, as a lockstep
+    simulator re-offers a sample nobody answered while the graph comes up:
+    such a node answers it with its last output, unchanged, or the loop waits
+    for an answer that never comes.
     """
 
     def __init__(self, strict: bool = True):
         self.strict = strict
         self.last: int | None = None
+
+    def repeats(self, stamp_ns: int) -> bool:
+        return self.last is not None and stamp_ns == self.last
 
     def accept(self, stamp_ns: int) -> bool:
         if self.last is not None and (stamp_ns <= self.last if self.strict else stamp_ns < self.last):

@@ -97,6 +97,7 @@ class ThrustOptimizerNode(Node):
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.battery = StampedHistory()
         self.order = StampOrder()
+        self._last_out = None      # the last HipTorque published
         self.last = None           # the latest Measurement
         self.rest_since = None
         self.rate_lp = 0.0
@@ -153,6 +154,10 @@ class ThrustOptimizerNode(Node):
 
     def on_sample(self, msgs, exact):
         stamp = msgs["contact"].header.stamp
+        if self.order.repeats(stamp_ns(stamp)) and self._last_out is not None:
+            self.diag.count("repeated_samples")  # answered again, unchanged (StampOrder)
+            self.pub_torque.publish(self._last_out)
+            return
         if not self.order.accept(stamp_ns(stamp)):
             self.diag.error(f"sample stamped {stamp_ns(stamp)} ns not after the last: dropped", "rejected_out_of_order")
             return
@@ -208,6 +213,7 @@ class ThrustOptimizerNode(Node):
         else:
             msg.status = "pd" if out.phase not in (Phase.IDLE, Phase.FLIPPED) else "idle"
         self.pub_torque.publish(msg)
+        self._last_out = msg
         if self.pub_state.get_subscription_count():  # a publication less per cycle when nobody records it
             st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
                            max_pitch=out.max_pitch, controller=self.controller)
@@ -218,6 +224,7 @@ class ThrustOptimizerNode(Node):
         msg = HipTorque(fallback=True, status="invalid or stale inputs")
         msg.header.stamp = stamp
         self.pub_torque.publish(msg)
+        self._last_out = msg
 
     # -- action --------------------------------------------------------------------
     def on_goal(self, goal: SelfRight.Goal):

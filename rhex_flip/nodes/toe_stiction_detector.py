@@ -33,6 +33,7 @@ class ToeStictionDetectorNode(Node):
                                  lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.order = StampOrder()
+        self._last_out = None  # the last ToeContact published
 
     def on_sample(self, msgs, exact):
         att, joints = msgs["att"], msgs["joints"]
@@ -40,6 +41,10 @@ class ToeStictionDetectorNode(Node):
         if joints is None or len(joints.position) != 6 or not np.all(np.isfinite(joints.position)) \
                 or not np.all(np.isfinite(values)):
             self.diag.error("attitude or joint state missing or not finite: no contact estimate", "rejected_input")
+            return
+        if self.order.repeats(stamp_ns(att.header.stamp)) and self._last_out is not None:
+            self.diag.count("repeated_samples")  # answered again, unchanged (StampOrder)
+            self.pub.publish(self._last_out)
             return
         if not self.order.accept(stamp_ns(att.header.stamp)):
             self.diag.error(f"attitude stamp {stamp_ns(att.header.stamp)} ns not after the last: dropped",
@@ -50,6 +55,7 @@ class ToeStictionDetectorNode(Node):
                          evidence=e.evidence, threshold=e.threshold)
         msg.header.stamp = att.header.stamp
         self.pub.publish(msg)
+        self._last_out = msg
         self.diag.tick()
         self.diag.counters["inexact_sync"] = self.sync.inexact
 

@@ -6,13 +6,16 @@ buffer copy per message, not a deserialisation. Log times are the receive
 time on the node's clock: sim time when the node runs with use_sim_time.
 
 Interruptions. close() (also on `with`, and at interpreter exit as a safety
-net) writes the MCAP summary and metadata.yaml; the CLI closes on SIGINT and
-SIGTERM (rclpy turns both into a context shutdown). Nothing can run on
+net) writes the MCAP summary and metadata.yaml. On SIGINT and SIGTERM the CLI
+first drain()s: it takes what already waits in the subscriptions' queues
+(up to QUEUE_DEPTH per topic, which a recorder lagging on a loaded machine
+holds), then closes. Nothing can run on
 SIGKILL: the bag is left without summary and metadata.yaml,
 which readers refuse. So the MCAP chunk being filled goes to the file every
 `flush_period` seconds (rosbags alone would buffer 1 MiB, ~2.5 s of the
 suite's traffic), and bag_io.recover_bag() rebuilds a readable bag from the
-whole records: a SIGKILL loses at most the last flush_period of data.
+whole records: a SIGKILL loses at most the last flush_period of what the
+recorder had taken (a steady-clock timer flushes a stream that went quiet).
 
 CLI (flip_record): `python -m rhex_flip.trial.recorder BAG_DIR [--ros-args ...]`
 records SUITE_TOPICS in the node's namespace until Ctrl-C or SIGTERM.
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import atexit
 import importlib
+import signal
 import sys
 import threading
 import time
@@ -28,7 +32,9 @@ from functools import partial
 from pathlib import Path
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_action_status_default)
@@ -56,7 +62,7 @@ SUITE_TOPICS = {
     "self_right/_action/status": "action_msgs/msg/GoalStatusArray",
 }
 
-QUEUE_DEPTH = 200  # [messages] per topic: 0.4 s at 500 Hz of executor stall before a loss
+QUEUE_DEPTH = 1000  # [messages] per topic: 2 s at 500 Hz of recorder lag before a loss (a loaded machine)
 
 
 def topic_qos(topic: str) -> QoSProfile:
@@ -125,6 +131,7 @@ class BagRecorder:
         except BaseException:
             self._writer.abort()
             raise
+        self._timer = node.create_timer(flush_period, self._flush_if_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
         atexit.register(self.close)
 
     def _add(self, name: str, msgtype: str):
@@ -150,6 +157,11 @@ class BagRecorder:
             if time.monotonic() - self._last_flush >= self._flush_period:
                 self._flush()
 
+    def _flush_if_due(self):
+        with self._lock:
+            if self._writer is not None and time.monotonic() - self._last_flush >= self._flush_period:
+                self._flush()
+
     def _flush(self):
         """Write the pending MCAP chunk to the file (rosbags otherwise buffers 1 MiB).
 
@@ -161,6 +173,29 @@ class BagRecorder:
         storage.bio.flush()
         self._last_flush = time.monotonic()
 
+    def drain(self, executor, idle: float = 0.1, limit: float = 5.0) -> int:
+        """Spin `executor` until what was queued for this recorder is written; returns how many came.
+
+        For close() on an interrupt: the messages already waiting in the
+        subscriptions' queues belong to the trial. A topic is drained once it
+        has been quiet for `idle` s or has taken QUEUE_DEPTH messages (all its
+        queue could hold; a source that keeps publishing does not hold the stop
+        up longer). `limit` [s] bounds the whole.
+        """
+        start = time.monotonic()
+        first = dict(self.counts)
+        seen = dict(first)
+        changed = {t: start for t in first}
+        while time.monotonic() - start < limit:
+            executor.spin_once(timeout_sec=idle / 10)
+            now = time.monotonic()
+            for t, n in self.counts.items():
+                if n != seen[t]:
+                    seen[t], changed[t] = n, now
+            if all(seen[t] - first[t] >= QUEUE_DEPTH or now - changed[t] >= idle for t in seen):
+                break
+        return sum(seen.values()) - sum(first.values())
+
     def close(self):
         """Stop recording and finish the bag (MCAP summary, metadata.yaml). Idempotent."""
         with self._lock:
@@ -169,6 +204,7 @@ class BagRecorder:
             return
         atexit.unregister(self.close)
         if self._node.context.ok():
+            self._node.destroy_timer(self._timer)
             for sub in self._subscriptions:
                 self._node.destroy_subscription(sub)
         self._subscriptions.clear()
@@ -189,16 +225,24 @@ def main(argv=None) -> int:
     if len(args) != 1 or args[0].startswith("-"):
         print("usage: flip_record BAG_DIR [--ros-args -r __ns:=/NS -p use_sim_time:=true]", file=sys.stderr)
         return 2
-    rclpy.init(args=argv)
+    # Our own SIGINT/SIGTERM handling: rclpy's would shut the context down at once, and the
+    # messages still queued for the subscriptions would be lost instead of drained.
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stop.append(signum))
     node = rclpy.create_node("flip_recorder")
-    recorder = None
+    recorder = executor = None
     try:
         recorder = BagRecorder(node, args[0])
         node.get_logger().info(f"recording {len(recorder.counts)} topics to {recorder.path}")
         executor = make_executor()
         executor.add_node(node)
-        spin(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        spin(executor, should_stop=lambda: bool(stop))
+        if stop:
+            drained = recorder.drain(executor)
+            print(f"[flip_record] {signal.Signals(stop[0]).name}: {drained} queued messages drained", file=sys.stderr)
+    except ExternalShutdownException:
         pass
     finally:
         if recorder is not None:

@@ -61,6 +61,7 @@ class TrialOptions:
     # trial ends after_kill later.
     kill: str | None = None
     after_kill: float = 1.0              # [s] sim time recorded after a kill without restart
+    rejoin_timeout: float = 60.0         # [s] of wall time for a restarted thrust_optimizer to answer
 
 
 @dataclass
@@ -189,6 +190,7 @@ class _Killer:
     def __init__(self, plan: KillPlan | None, procs: dict, commands: dict, log_dir: Path):
         self.plan, self.procs, self.commands, self.log_dir = plan, procs, commands, log_dir
         self.t_kill = self.t_restart = None
+        self.wall_restart = None  # time.monotonic() of the restart
 
     @property
     def down(self) -> bool:
@@ -210,7 +212,7 @@ class _Killer:
             log = open(self.log_dir / f"{plan.node}.log", "a")
             self.procs[plan.node] = subprocess.Popen(self.commands[plan.node], stdout=log, stderr=subprocess.STDOUT,
                                                      env=dict(os.environ), start_new_session=True)
-            self.t_restart = client.t
+            self.t_restart, self.wall_restart = client.t, time.monotonic()
 
     def record(self) -> dict | None:
         if self.plan is None:
@@ -310,12 +312,26 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             context.try_shutdown()
         if procs:
             _stop_processes(procs)
-            logs = {n: (Path(tmp.name) / f"{n}.log").read_text()[-2000:] for n in procs}
+            logs = _keep_logs(Path(tmp.name), procs, bag)
         tmp.cleanup()
     summary.wall_time = time.monotonic() - t_wall
     if procs and not summary.sim_time:
         raise TrialError("the simulation never ran; node logs:\n" + "\n".join(f"--- {n}\n{t}" for n, t in logs.items()))
     return summary
+
+
+def _keep_logs(log_dir: Path, procs: dict, bag: Path) -> dict[str, str]:
+    """Copy the nodes' console logs into the bag folder (logs/NODE.log); returns their tails."""
+    tails = {}
+    keep = bag / "logs" if bag.is_dir() else None
+    if keep is not None:
+        keep.mkdir(exist_ok=True)
+    for name in procs:
+        text = (log_dir / f"{name}.log").read_text(errors="replace")
+        if keep is not None:
+            (keep / f"{name}.log").write_text(text)
+        tails[name] = text[-2000:]
+    return tails
 
 
 def _check_alive(procs):
@@ -368,6 +384,9 @@ def _drive(client: _Client, executor, opts: TrialOptions, killer: _Killer, t_wal
                     return None
                 continue
             if killer.down or client.t_answered <= killer.t_restart:
+                if not killer.down and time.monotonic() - killer.wall_restart > opts.rejoin_timeout:
+                    raise TrialError(f"the restarted thrust_optimizer did not answer within {opts.rejoin_timeout:g} s "
+                                     "of wall time (node logs: logs/ in the bag folder)")
                 continue  # wait until the new optimizer answers
             lost_goal, next_try = False, client.t
         if result_future is not None:
