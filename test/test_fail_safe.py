@@ -143,9 +143,12 @@ def test_restarted_optimizer_rejoins_and_the_duty_mapper_follows_its_commands(ki
     # new goal on (its first non-zero command) it answers every sample.
     first_active = next(i for i, k in enumerate(new) if np.any(torque_msgs[k].motor_torque))
     assert np.all(np.diff(new[first_active:]) == 2_000_000)
+    # The bag ends mid-loop: the last samples' duty answers may come after it closed.
+    answered = [k for k in new if k in duty]
+    assert answered == new[:len(answered)] and len(new) - len(answered) <= 5
     v_times = np.array(sorted(bat))
     active = 0
-    for k in new:
+    for k in answered:
         tau = np.asarray(torque_msgs[k].motor_torque)
         v = bat[v_times[max(0, np.searchsorted(v_times, k, side="left") - 1)]].voltage
         expected = np.clip(duty_from_torque(ROBOT, tau, np.asarray(js[k].velocity), v), -1.0, 1.0)

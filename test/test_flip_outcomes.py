@@ -16,6 +16,7 @@ import pytest
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.closed_loop import run_flip
 from rhex_flip.sim.sim_params import load_sim_params
+from rhex_flip.sim.simulator import Pose
 
 R = load_robot()
 SP = load_sim_params()
@@ -134,3 +135,17 @@ def test_stiction_switch_within_30ms_after_true_stick():
         assert true.any() and est.any()
         dt = t[np.argmax(est)] - t[np.argmax(true)]
         assert 0.0 <= dt <= 0.030, f"switch {dt * 1000:.0f} ms after the true stick"
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_a_new_goal_flips_from_legs_left_anywhere_by_a_fall(k):
+    """A goal after a fall (limp legs, e.g. after an optimizer restart) starts wherever the legs are.
+
+    Pose I swings each leg with its toe overhead (kinematics.swing_through_air): the shorter
+    way round, a toe resting on the far side levered the body nose-down past the abort limit.
+    """
+    hips = np.random.default_rng(100 + k).uniform(-np.pi, np.pi, 6)
+    log = run_flip(R, load_surface("linoleum"), SP, seed=1, t_max=5.0, start_pose=Pose(hip_angles=hips))
+    posing = np.isin(log.array("phase"), (2, 3))  # POSE_I, POSE_II
+    assert log.array("pitch")[posing].min() > -0.1, hips
+    assert log.success and log.thrusts == 1, (hips, log.message)

@@ -145,3 +145,23 @@ def test_pitch_from_legs_is_the_highest_propping_pair():
     each = [pitch_from_leg(p, i, float(phi[2 * i])) for i in range(3)]
     assert sum(a is not None for a in each) >= 2  # a real choice between pairs
     assert pitch_from_legs(p, phi) == pytest.approx(max(a for a in each if a is not None), abs=1e-12)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.3])
+def test_swing_through_air_never_points_the_toe_straight_down_on_the_way(alpha):
+    rng = np.random.default_rng(7)
+    phi, target = rng.uniform(-np.pi, np.pi, 200), rng.uniform(-np.pi, np.pi, 200)
+    delta = kin.swing_through_air(alpha, phi, target)
+    np.testing.assert_allclose(kin.wrap(phi + delta - target), 0.0, atol=1e-12)  # it ends at the target
+    for p0, d in zip(phi, delta):
+        gamma = kin.toe_angles(alpha, p0 + np.linspace(0.0, d, 400)[1:-1])
+        assert np.all(np.abs(kin.wrap(gamma - np.pi / 2)) > np.abs(d) / 400), (p0, d)  # never straight down
+    short = np.abs(kin.wrap(target - phi))
+    assert np.all((np.abs(delta) == short) | (np.abs(delta) == 2 * np.pi - short))
+    assert 50 < np.sum(np.abs(delta) > short + 1e-12) < 150  # the long way round where the short one crosses
+
+
+def test_swing_through_air_from_a_toe_resting_behind_the_hip_goes_over_the_top():
+    # upside down, toe resting tail-side (gamma ~ pi - 0.25), target toe ahead (gamma 0.3): not through pi/2
+    assert kin.swing_through_air(0.0, 1.82, -1.87) == pytest.approx(-1.87 - 1.82)
+    assert kin.swing_through_air(0.0, -1.82, -1.87) == pytest.approx(-0.05)  # same side: the short way

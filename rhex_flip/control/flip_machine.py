@@ -250,6 +250,8 @@ class FlipMachine:
         return self._on_pose_i(m)
 
     def _on_pose_i(self, m):
+        # From wherever the legs came to rest (a new goal after a fall, limp legs): each leg
+        # goes the way round with its toe overhead, not through the ground under the body.
         target = np.repeat(self.a.pose_i, 2)
         err = np.abs(kin.wrap(target - m.hip_angle))
         if np.all(err < self.cfg.pose_tolerance):
@@ -258,7 +260,7 @@ class FlipMachine:
         if m.t - self.a.t_phase > self.cfg.pose_timeout:
             self.a.message = f"Pose I not reached in {self.cfg.pose_timeout} s (max error {err.max():.2f} rad)"
             self._enter(Phase.ABORTED, m.t)
-        return self._pd(m, target), None
+        return self._pd(m, target, err=kin.swing_through_air(m.pitch, m.hip_angle, target)), None
 
     def _on_pose_ii(self, m):
         # Press the toes into the ground: the compliant legs take up their slack,
@@ -371,8 +373,9 @@ class FlipMachine:
     def _pre_impact_pd(self, m):
         return self._pd(m, self.pre_impact_phi, gain=self.cfg.descent_gain)
 
-    def _pd(self, m: Measurement, target_phi, gain: float = 1.0) -> np.ndarray:
-        err = kin.wrap(np.asarray(target_phi) - m.hip_angle)
+    def _pd(self, m: Measurement, target_phi, gain: float = 1.0, err=None) -> np.ndarray:
+        """PD towards target_phi, the shorter way round unless err (the way to go) is given."""
+        err = kin.wrap(np.asarray(target_phi) - m.hip_angle) if err is None else np.asarray(err)
         return gain * (self.cfg.kp * err - self.cfg.kd * m.hip_speed)
 
     def _front_touch_pitch(self, gamma_front: float) -> float:

@@ -144,6 +144,21 @@ def pitch_from_leg(p: RobotParams, leg: int, phi: float) -> float | None:
     return alpha
 
 
+def swing_through_air(alpha: float, phi, target_phi) -> np.ndarray:
+    """Hip rotation [rad] from phi to target_phi whose toe never points straight down (gamma = pi/2).
+
+    The shorter way round may sweep a toe resting on the far side of the
+    ground arc through it, levering the body; the other way the toe passes
+    overhead.
+    """
+    phi, target = np.asarray(phi, dtype=float), np.asarray(target_phi, dtype=float)
+    short = wrap(target - phi)
+    # gamma runs opposite to phi, from its start (measured from straight down) by -short
+    start = np.mod(toe_angles(alpha, phi) - 0.5 * math.pi, _TWO_PI)
+    end = start - short
+    through = (end < 0.0) | (end > _TWO_PI)
+    return np.where(through, short - np.sign(short) * _TWO_PI, short)
+
 
 def pair_angles(hip_angle6) -> np.ndarray:
     """Hip angle of each leg pair (rear, middle, front): the circular mean of its left and right hips."""

@@ -24,7 +24,7 @@ from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams, SurfaceParams
 
 from .sim_params import SimParams
-from .simulator import Simulator
+from .simulator import Pose, Simulator
 
 UPRIGHT_TOLERANCE = 0.5   # [rad] the ROS trial's upright check: |alpha| > pi - this at the end
 
@@ -62,14 +62,19 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
              tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN,
              rear_tail_force_margin: float | None = None, relax_margin: bool = False,
-             sweep_config: SweepConfig | None = None) -> TrialLog:
+             sweep_config: SweepConfig | None = None, start_pose: Pose | None = None) -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log.
+
+    start_pose: where the robot starts before settling (default: the start
+    pose; e.g. legs left wherever a fall put them).
 
     The run ends settle_after_flip after the machine finishes (FLIPPED or
     ABORTED), even past t_max, so that the landing is seen: success needs the
     robot upright (on its belly) at the end, as in the ROS trial.
     """
     sim = Simulator(robot, sim_params, surface, seed=seed)
+    if start_pose is not None:
+        sim.reset(start_pose)
     dt = sim_params.control_period
     est = AttitudeEstimator()
     det = StictionDetector(robot, surface)
