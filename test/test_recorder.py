@@ -115,7 +115,6 @@ class TrialSource:
             executor.spin_once(timeout_sec=PERIOD / 2)
         return time.monotonic() - start
 
-
     def step(self, executor, recorder, clock_of):
         """One tick in lockstep: /clock first, then the tick's messages once the recorder's clock reads it.
 
