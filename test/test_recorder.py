@@ -190,6 +190,26 @@ def start_recorder(bag):
 STREAM = ["rhex/attitude", "rhex/hip_torque", "imu/data_raw"]
 
 
+def test_drain_writes_what_waits_in_the_queues_when_the_recorder_fell_behind(tmp_path):
+    """A recorder that was not spun while 400 ticks went out (a stall) takes them all on drain()."""
+    with RosContext() as ctx:
+        executor = EventsExecutor(context=ctx)
+        recorder_node = rclpy.create_node("recorder", context=ctx)
+        source = TrialSource(ctx, STREAM)
+        executor.add_node(recorder_node)
+        executor.add_node(source.node)
+        with BagRecorder(recorder_node, tmp_path / "stalled") as recorder:
+            assert spin_until(executor, source.matched, timeout=20.0)
+            for _ in range(400):  # published without spinning: they wait in the recorder's queues
+                source.tick()
+            assert sum(recorder.counts.values()) == 0
+            drained = recorder.drain(executor)
+        executor.shutdown()
+    assert drained == 3 * 400 and all(recorder.counts[bag_name(t)] == 400 for t in STREAM)
+    _, decoded = read_with_mcap(tmp_path / "stalled")
+    assert all([tick(m) for m in decoded[bag_name(t)]] == list(range(400)) for t in STREAM)
+
+
 def record_in_child_and_stop(bag, stop_signal):
     """A recorder process records STREAM at 500 Hz; mid-stream it gets stop_signal.
 
