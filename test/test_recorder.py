@@ -99,11 +99,15 @@ class TrialSource:
     def matched(self):
         return all(p.get_subscription_count() > 0 for p in self.pubs.values())
 
-    def tick(self):
-        for topic, pub in self.pubs.items():
+    def publish(self, topics):
+        """This tick's messages of `topics` (those due at it)."""
+        for topic in topics:
             if self.ticks % EVERY.get(topic, 1) == 0:
-                pub.publish(message(topic, self.ticks))
+                self.pubs[topic].publish(message(topic, self.ticks))
                 self.sent[topic] += 1
+
+    def tick(self):
+        self.publish(self.pubs)
         self.ticks += 1
 
     def run(self, executor, seconds, until=lambda: False):
@@ -121,13 +125,9 @@ class TrialSource:
         Each message is logged at its own tick, whatever the machine's load.
         """
         k = self.ticks
-        self.pubs["/clock"].publish(message("/clock", k))
-        self.sent["/clock"] += 1
+        self.publish(["/clock"])
         assert spin_until(executor, lambda: clock_of() == k * PERIOD_NS, timeout=10.0, step=0.001), k
-        for topic, pub in self.pubs.items():
-            if topic != "/clock" and k % EVERY.get(topic, 1) == 0:
-                pub.publish(message(topic, k))
-                self.sent[topic] += 1
+        self.publish([t for t in self.pubs if t != "/clock"])
         assert spin_until(executor, lambda: recorder.counts == resolved(self.sent), timeout=10.0, step=0.001), k
         self.ticks += 1
 

@@ -16,7 +16,7 @@ from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
 from rhex_flip.model import kinematics as kin
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, declare, declare_robot, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
-from rhex_flip.nodes.stamp_sync import StampSync
+from rhex_flip.nodes.stamp_sync import LastAnswer, StampSync
 from rhex_flip_msgs.msg import Attitude
 
 NOMINAL_DT = 0.002
@@ -55,7 +55,7 @@ class AttitudeEstimatorNode(Node):
                                  lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._last_ns = None
-        self._last_out = None  # (imu/data, rhex/attitude) published for _last_ns
+        self.answer = LastAnswer()
 
     def kinematic_pitch(self, joints) -> float | None:
         """Pitch with the tail and the highest-propping toe on the ground (None if unknown)."""
@@ -70,13 +70,8 @@ class AttitudeEstimatorNode(Node):
     def on_sample(self, msgs, exact):
         imu = msgs["imu"]
         t = stamp_ns(imu.header.stamp)
-        if t == self._last_ns and self._last_out is not None:
-            # The same sample offered again (a lockstep simulator re-offers a sample nobody
-            # answered): answer it again, unchanged, without integrating twice.
+        if self.answer.repeat(t):
             self.diag.count("repeated_samples")
-            for pub, msg in zip((self.pub_imu, self.pub_att), self._last_out):
-                if msg is not None:
-                    pub.publish(msg)
             return
         if self._last_ns is not None and t <= self._last_ns:
             self.diag.error(f"IMU stamp {t} ns not after the last {self._last_ns} ns: sample dropped",
@@ -109,11 +104,12 @@ class AttitudeEstimatorNode(Node):
         att.orientation.x, att.orientation.y, att.orientation.z, att.orientation.w = x, y, z, w
         att.gyro_bias.x, att.gyro_bias.y, att.gyro_bias.z = (float(v) for v in e.bias)
         self.pub_att.publish(att)
-        imu = None
+        published = [(self.pub_att, att)]
         if self.pub_imu.get_subscription_count():  # the REP-145 output: built only for whoever listens
             imu = self.imu_out(raw, att, e)
             self.pub_imu.publish(imu)
-        self._last_out = (imu, att)
+            published.append((self.pub_imu, imu))
+        self.answer.keep(stamp_ns(raw.header.stamp), *published)
 
     def imu_out(self, raw: Imu, att: Attitude, e) -> Imu:
         out = Imu()

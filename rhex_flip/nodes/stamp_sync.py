@@ -99,22 +99,42 @@ class StampOrder:
     """Refuses a sample stamped before the newest accepted one (or, strict, at the same time).
 
     A node whose core integrates or filters over time must not be fed an
-    out-of-order or repeated sample: accept() says whether to use it. A
-    repeat (repeats()) is the newest sample offered again, as a lockstep
-    simulator re-offers a sample nobody answered while the graph comes up:
-    such a node answers it with its last output, unchanged, or the loop waits
-    for an answer that never comes.
+    out-of-order or repeated sample: accept() says whether to use it (a
+    repeat of the sample just answered: LastAnswer).
     """
 
     def __init__(self, strict: bool = True):
         self.strict = strict
         self.last: int | None = None
 
-    def repeats(self, stamp_ns: int) -> bool:
-        return self.last is not None and stamp_ns == self.last
-
     def accept(self, stamp_ns: int) -> bool:
         if self.last is not None and (stamp_ns <= self.last if self.strict else stamp_ns < self.last):
             return False
         self.last = stamp_ns
+        return True
+
+
+class LastAnswer:
+    """A node's last answer, published again when the sample it answered is offered again.
+
+    A lockstep simulator re-offers a sample nobody answered while the graph
+    comes up. A node that did answer it (the answer was lost further down the
+    chain) answers again, unchanged: processing it twice would integrate it
+    twice, and dropping it as out of order leaves the loop waiting for ever.
+    """
+
+    def __init__(self):
+        self.stamp_ns: int | None = None
+        self._out: tuple = ()
+
+    def keep(self, stamp_ns: int, *published) -> None:
+        """Remember the (publisher, message) pairs just published for sample stamp_ns."""
+        self.stamp_ns, self._out = stamp_ns, published
+
+    def repeat(self, stamp_ns: int) -> bool:
+        """If stamp_ns is the sample answered last, publish that answer again and say so."""
+        if stamp_ns != self.stamp_ns:
+            return False
+        for publisher, msg in self._out:
+            publisher.publish(msg)
         return True

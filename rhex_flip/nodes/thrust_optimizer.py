@@ -22,7 +22,7 @@ from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
 from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, StartupError, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
-from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
+from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque, ToeContact
 
@@ -97,7 +97,7 @@ class ThrustOptimizerNode(Node):
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.battery = StampedHistory()
         self.order = StampOrder()
-        self._last_out = None      # the last HipTorque published
+        self.answer = LastAnswer()
         self.last = None           # the latest Measurement
         self.rest_since = None
         self.rate_lp = 0.0
@@ -154,9 +154,8 @@ class ThrustOptimizerNode(Node):
 
     def on_sample(self, msgs, exact):
         stamp = msgs["contact"].header.stamp
-        if self.order.repeats(stamp_ns(stamp)) and self._last_out is not None:
-            self.diag.count("repeated_samples")  # answered again, unchanged (StampOrder)
-            self.pub_torque.publish(self._last_out)
+        if self.answer.repeat(stamp_ns(stamp)):
+            self.diag.count("repeated_samples")
             return
         if not self.order.accept(stamp_ns(stamp)):
             self.diag.error(f"sample stamped {stamp_ns(stamp)} ns not after the last: dropped", "rejected_out_of_order")
@@ -213,7 +212,7 @@ class ThrustOptimizerNode(Node):
         else:
             msg.status = "pd" if out.phase not in (Phase.IDLE, Phase.FLIPPED) else "idle"
         self.pub_torque.publish(msg)
-        self._last_out = msg
+        self.answer.keep(stamp_ns(stamp), (self.pub_torque, msg))
         if self.pub_state.get_subscription_count():  # a publication less per cycle when nobody records it
             st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
                            max_pitch=out.max_pitch, controller=self.controller)
@@ -224,7 +223,7 @@ class ThrustOptimizerNode(Node):
         msg = HipTorque(fallback=True, status="invalid or stale inputs")
         msg.header.stamp = stamp
         self.pub_torque.publish(msg)
-        self._last_out = msg
+        self.answer.keep(stamp_ns(stamp), (self.pub_torque, msg))
 
     # -- action --------------------------------------------------------------------
     def on_goal(self, goal: SelfRight.Goal):

@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from rhex_flip.control.stiction import StictionDetector
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
-from rhex_flip.nodes.stamp_sync import StampOrder, StampSync
+from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip_msgs.msg import Attitude, ToeContact
 
 
@@ -33,7 +33,7 @@ class ToeStictionDetectorNode(Node):
                                  lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.order = StampOrder()
-        self._last_out = None  # the last ToeContact published
+        self.answer = LastAnswer()
 
     def on_sample(self, msgs, exact):
         att, joints = msgs["att"], msgs["joints"]
@@ -42,9 +42,8 @@ class ToeStictionDetectorNode(Node):
                 or not np.all(np.isfinite(values)):
             self.diag.error("attitude or joint state missing or not finite: no contact estimate", "rejected_input")
             return
-        if self.order.repeats(stamp_ns(att.header.stamp)) and self._last_out is not None:
-            self.diag.count("repeated_samples")  # answered again, unchanged (StampOrder)
-            self.pub.publish(self._last_out)
+        if self.answer.repeat(stamp_ns(att.header.stamp)):
+            self.diag.count("repeated_samples")
             return
         if not self.order.accept(stamp_ns(att.header.stamp)):
             self.diag.error(f"attitude stamp {stamp_ns(att.header.stamp)} ns not after the last: dropped",
@@ -55,7 +54,7 @@ class ToeStictionDetectorNode(Node):
                          evidence=e.evidence, threshold=e.threshold)
         msg.header.stamp = att.header.stamp
         self.pub.publish(msg)
-        self._last_out = msg
+        self.answer.keep(stamp_ns(msg.header.stamp), (self.pub, msg))
         self.diag.tick()
         self.diag.counters["inexact_sync"] = self.sync.inexact
 
