@@ -35,3 +35,35 @@
       rotor_inertia: 1.05e-6   # [kg m^2] at the motor shaft
       # --- Power ----------------------------------------------------------
       v_nominal: 24.0    # [V] nominal battery voltage (Sec. V)
+      # Toe: the contact is a sphere of this radius [m] whose far surface is
+      # at l from the hip (a straight leg reaches l). The paper is silent;
+      # RHex's fibreglass leg ends in a rubber-treaded toe of about 2 cm across.
+      toe_radius: 0.01
+      # --- Sensors: data-sheet figures (the simulator and the estimators use them)
+      # The paper gives no noise figures. Defaults are those of a typical
+      # MEMS IMU of the robot's era (2002-2004): an Analog Devices ADXRS-class
+      # yaw-rate gyro and an ADXL-class accelerometer. White noise is given as
+      # a one-sided density (data-sheet convention), band-limited at the
+      # Nyquist frequency: a sample of period dt has sigma = density /
+      # sqrt(2 dt) (gyro: 0.014 rad/s at 500 Hz).
+      # The constant bias is drawn once per reset (sigma given); the bias
+      # random walk adds sigma_walk * sqrt(dt) per sample.
+      gyro_noise_density: 8.7e-4      # [rad/s/sqrt(Hz)] 0.05 deg/s/sqrt(Hz)
+      gyro_bias_sigma: 0.01           # [rad/s] ~0.6 deg/s residual turn-on bias
+      gyro_bias_walk: 1.0e-4          # [rad/s/sqrt(s)] drift of the bias
+      accel_noise_density: 2.0e-3     # [m/s^2/sqrt(Hz)] ~200 ug/sqrt(Hz)
+      accel_bias_sigma: 0.05          # [m/s^2] ~5 mg
+      accel_bias_walk: 5.0e-4         # [m/s^2/sqrt(s)]
+      # The accelerometer reports the mean specific force over each sample
+      # period (its anti-alias / decimation filter; a point sample would alias
+      # the physics step's contact chatter) and saturates at +-accel_range per
+      # axis: an ADXL210-class part, +-10 g [m/s^2].
+      accel_range: 98.1
+      # Hip encoders: a 500-line encoder on the motor (Maxon's HEDS-5540 class
+      # for the RE25), read in x4
+      # quadrature = 2000 counts per motor revolution, i.e. 2000 / m_g
+      # (~66 700) counts per hip revolution, 9.4e-5 rad. Hip velocity is the
+      # count difference over the sample period (a 0.047 rad/s step at 500 Hz).
+      encoder_counts_per_motor_rev: 2000
+      # Battery voltage measurement noise [V] (an ADC of ~10 bits on 0-30 V).
+      battery_noise: 0.05

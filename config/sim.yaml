@@ -78,10 +78,6 @@
       # Coulomb stopping distance).
       toe_friction_timeconst: 0.002
       body_friction_timeconst: 0.02
-      # Toe contact sphere radius [m]. The paper is silent; RHex's fibreglass
-      # leg ends in a rubber-treaded toe of about 2 cm across. The sphere's
-      # far surface is at l from the hip, so a straight leg reaches l.
-      toe_radius: 0.01
       # --- Legs ------------------------------------------------------------
       # Damping ratio of a leg's radial spring, referred to the paper's
       # front-leg impact: the robot pivoting on its tail corner lands on the
@@ -125,29 +121,10 @@
       # default the plant is the paper's motor model exactly, as in its own
       # simulation. Set 0.06 to study it.
       torque_error_rms: 0.0
-      # --- Sensors (sampled once per step() call: 500 Hz) -------------------
-      # The paper gives no noise figures. Defaults are those of a typical
-      # MEMS IMU of the robot's era (2002-2004): an Analog Devices ADXRS-class
-      # yaw-rate gyro and an ADXL-class accelerometer. White noise is given as
-      # a one-sided density (data-sheet convention), band-limited at the
-      # Nyquist frequency: a sample of period dt has sigma = density /
-      # sqrt(2 dt) (gyro: 0.014 rad/s at 500 Hz).
-      # The constant bias is drawn once per reset (sigma given); the bias
-      # random walk adds sigma_walk * sqrt(dt) per sample.
-      gyro_noise_density: 8.7e-4      # [rad/s/sqrt(Hz)] 0.05 deg/s/sqrt(Hz)
-      gyro_bias_sigma: 0.01           # [rad/s] ~0.6 deg/s residual turn-on bias
-      gyro_bias_walk: 1.0e-4          # [rad/s/sqrt(s)] drift of the bias
-      accel_noise_density: 2.0e-3     # [m/s^2/sqrt(Hz)] ~200 ug/sqrt(Hz)
-      accel_bias_sigma: 0.05          # [m/s^2] ~5 mg
-      accel_bias_walk: 5.0e-4         # [m/s^2/sqrt(s)]
-      # Hip encoders: a 500-line encoder on the motor (Maxon's HEDS-5540 class
-      # for the RE25), read in x4
-      # quadrature = 2000 counts per motor revolution, i.e. 2000 / m_g
-      # (~66 700) counts per hip revolution, 9.4e-5 rad. Hip velocity is the
-      # count difference over the sample period (a 0.047 rad/s step at 500 Hz).
-      encoder_counts_per_motor_rev: 2000
-      # Battery voltage measurement noise [V] (an ADC of ~10 bits on 0-30 V).
-      battery_noise: 0.05
+      # --- Sensors ---------------------------------------------------------------
+      # Sampled once per step() call (500 Hz). Their data-sheet figures (noise,
+      # bias, range, encoder resolution) are the robot's own, in config/robot.yaml,
+      # shared with the controller's uncertainty estimates.
       # --- Ground truth ------------------------------------------------------
       # A touching toe is "stuck" when the tangential speed of its contact
       # point is below this [m/s]: above the contact's static creep (< 0.1

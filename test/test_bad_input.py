@@ -302,7 +302,7 @@ def test_surface_file_missing_mu_t_stops_the_node_naming_the_key(tmp_path):
     del doc["mu_t"]
     f = _params_file(tmp_path, "carpet_no_mu.yaml", "surface", doc)
     with pytest.raises(StartupError, match=r"surface\.mu_t"):
-        Harness(ToeStictionDetectorNode, files=[f])
+        Harness(ThrustOptimizerNode, files=[f])
 
 
 def test_robot_file_with_a_string_for_m_stops_the_node_naming_the_key(tmp_path):

@@ -73,7 +73,9 @@ def test_thrust_phases_ascent_apex_descent_collision_fallback():
     _, t = to_thrust(fm)
     fm.step(meas(t := t + 0.002, 0.2, 4.0, contact=(True, True, False)))
     assert fm.phase == Phase.THRUST_II
-    fm.step(meas(t := t + 0.002, 0.5, 3.0, contact=(False, False, False)))
+    for k in range(fm.cfg.contact_debounce):     # one sample without contact is noise, not a lift-off
+        assert fm.phase == Phase.THRUST_II
+        fm.step(meas(t := t + 0.002, 0.5, 3.0, contact=(False, False, False)))
     assert fm.phase == Phase.ASCENT
     out = fm.step(meas(t := t + 0.002, 0.6, 1.0, contact=(False, False, False)))
     assert np.all(out.motor_torque == 0.0)          # legs coast in the ascent
@@ -109,9 +111,45 @@ def test_fallback_reaches_down_with_legs_clear_of_the_ground():
 
 def _bounce(fm, t, apex):
     """Drive an active thrust to an apex at pitch ``apex``."""
-    fm.step(meas(t := t + 0.002, apex - 0.05, 1.0, contact=(False, False, False)))
+    for _ in range(fm.cfg.contact_debounce):
+        fm.step(meas(t := t + 0.002, apex - 0.05, 1.0, contact=(False, False, False)))
     fm.step(meas(t := t + 0.002, apex, -0.01, contact=(False, False, False)))
     return t
+
+
+def test_a_stalled_thrust_ends_and_falls_back():
+    """Pitch rate near zero for stall_time, with the legs still down: the thrust is over (-> Apex, Descent)."""
+    fm = started(FakePolicy(), FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    fm.step(meas(t := t + 0.002, 0.3, 3.0, contact=(True, False, False)))
+    t_stall = t + 0.002
+    while fm.phase == Phase.THRUST_II and t < 1.0:
+        fm.step(meas(t := t + 0.002, 0.8, 0.02, contact=(True, False, False)))
+    assert fm.phase == Phase.DESCENT and fm.a.last_apex == pytest.approx(0.8)
+    assert t - t_stall == pytest.approx(fm.cfg.stall_time, abs=0.0021)
+
+
+def test_an_empty_tq_for_stall_time_ends_the_thrust():
+    fm = started(FakePolicy(ok=False), FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    t0 = t
+    while fm.phase in (Phase.THRUST_I, Phase.THRUST_II) and t < 1.0:
+        out = fm.step(meas(t := t + 0.002, 0.3, 2.0, contact=(True, True, False)))
+        if out.phase in (Phase.THRUST_I, Phase.THRUST_II):
+            assert np.all(out.motor_torque == 0.0)     # no allowed torque: the legs coast
+    assert fm.phase == Phase.DESCENT and t - t0 <= fm.cfg.stall_time + 0.0041
+
+
+@pytest.mark.parametrize("phase", [Phase.ASCENT, Phase.DESCENT, Phase.COLLISION])
+def test_every_waiting_phase_times_out(phase):
+    """A goal must never wait forever (e.g. an estimate stuck high after a reset: DESCENT for 60 s)."""
+    fm = started(FakePolicy(), FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    fm._enter(phase, t)
+    while not fm.done and t < 5.0:
+        fm.step(meas(t := t + 0.002, 0.75, 0.3 if phase == Phase.ASCENT else -0.0, contact=(False, False, False)))
+    assert fm.phase == Phase.ABORTED and phase.name in fm.a.message
+    assert t - fm.a.t_phase < 0.01 and t <= 0.06 + fm.cfg.phase_timeout + 0.05
 
 
 def test_abort_on_max_thrusts():
@@ -219,19 +257,28 @@ def test_pre_impact_pose_front_leg_vertical():
     assert np.allclose(h[:2], fm.cfg.impact_clearance, atol=1e-6) or np.all(h[:2] > 0.0)
 
 
-def test_max_thrust_relaxed_margin_keeps_thrusting():
-    """An unreachable tail-force margin empties T(q); relax_margin thrusts at the largest reachable F_zc."""
-    from rhex_flip.control.max_thrust import MaxThrust
-    a = 0.8
+def _rear_alone(a=0.8, compression=0.0, stuck=True):
     hip_z = (R.d + np.asarray(R.leg_offsets)) * math.sin(a) + R.h * math.cos(a)
-    gamma = np.arcsin(np.clip(hip_z / R.l, 0.0, 1.0))
+    gamma = kin.touch_angle(R, np.clip(hip_z, R.toe_radius, R.l))
     gamma[1:] = 0.3
-    m = meas(0.0, a, 2.0, phi=np.repeat(kin.hip_angles(a, gamma), 2), contact=(True, False, False), stuck=True)
-    rear = np.array([True, False, False])
-    strict = MaxThrust(R, S, tail_force_margin=15.0, rear_tail_force_margin=500.0).thrust(m, rear, Phase.THRUST_II)
-    assert not strict.ok
-    relaxed = MaxThrust(R, S, tail_force_margin=15.0, rear_tail_force_margin=500.0,
-                        relax_margin=True).thrust(m, rear, Phase.THRUST_II)
-    assert relaxed.ok and relaxed.pair_torque[0] < 0.0 and 0.0 < relaxed.predicted_tail_normal_force < 500.0
-    low = MaxThrust(R, S, tail_force_margin=15.0, rear_tail_force_margin=45.0).thrust(m, rear, Phase.THRUST_II)
-    assert low.ok and low.predicted_tail_normal_force == pytest.approx(45.0)
+    m = meas(0.0, a, 2.0, phi=np.repeat(kin.hip_angles(a, gamma), 2), contact=(True, False, False), stuck=stuck)
+    m.compression = np.array([compression, np.nan, np.nan])
+    return m, np.array([True, False, False])
+
+
+def test_the_legs_springs_bound_the_thrust_that_keeps_the_tail_down():
+    """A rear leg compressed by Thrust I pushes the hip, and the tail near it, up whatever the torque:
+    the spring-loaded tail row binds where the rigid model alone would thrust, and with a stiffly
+    compressed leg no torque keeps the tail down (T(q) empty: the machine coasts)."""
+    from rhex_flip.control.max_thrust import MaxThrust
+    rigid = MaxThrust(R, S, spring_aware=False)
+    aware = MaxThrust(R, S)
+    m, rear = _rear_alone(a=0.5, compression=0.0)
+    free, relaxed = rigid.thrust(m, rear, Phase.THRUST_II), aware.thrust(m, rear, Phase.THRUST_II)
+    assert free.ok and relaxed.ok and relaxed.pair_torque[0] == pytest.approx(free.pair_torque[0])
+    m, rear = _rear_alone(a=0.5, compression=0.008)
+    loaded = aware.thrust(m, rear, Phase.THRUST_II)
+    assert loaded.ok and loaded.active_constraints & 1024           # ACTIVE_TAIL_NORMAL_SPRING binds
+    assert abs(loaded.pair_torque[0]) < 0.5 * abs(free.pair_torque[0])   # less thrust than the rigid model allows
+    m, rear = _rear_alone(a=0.5, compression=0.012)
+    assert not aware.thrust(m, rear, Phase.THRUST_II).ok and rigid.thrust(m, rear, Phase.THRUST_II).ok

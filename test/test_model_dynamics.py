@@ -31,7 +31,7 @@ MUJOCO_TOL = 2e-5
 
 
 def _surface(mu_t, mu_b):
-    return SurfaceParams("test", mu_t, mu_b, 0.67, 0.6, 15.0, (1.0, 1.0, 1.0))
+    return SurfaceParams("test", mu_t, mu_b, 0.67, (1.0, 1.0, 1.0))
 
 
 def _tail_state(rng, stuck):

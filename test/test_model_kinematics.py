@@ -1,4 +1,5 @@
 """Planar kinematics: conventions, eqs. (1)-(2), toe velocities and the pitch reset from a leg angle."""
+import dataclasses
 import math
 
 import numpy as np
@@ -26,13 +27,18 @@ def test_leg_pointing_at_the_ground_has_phi_pi_at_zero_pitch():
     assert toes == pytest.approx(np.column_stack((P.leg_offsets, [1.0 - P.l] * 3)), abs=1e-12)
 
 
-def test_toe_is_hip_plus_l_cos_gamma_minus_sin_gamma():
+def test_toe_is_the_lowest_point_of_the_round_toe_along_the_leg():
+    """Lowest point: the sphere's centre at l - r along (cos gamma, -sin gamma), then r straight down."""
     alpha, y_b, z_b, gamma = 0.4, 0.3, 0.2, np.array([0.2, 1.0, 2.5])
     hips = kin.hip_positions(P, alpha, y_b, z_b)
     for i in range(3):
         assert hips[i] == pytest.approx(kin.body_point(P, alpha, y_b, z_b, P.leg_offsets[i], 0.0))
     toes = kin.toe_positions(P, alpha, y_b, z_b, gamma)
-    assert toes - hips == pytest.approx(P.l * np.column_stack((np.cos(gamma), -np.sin(gamma))))
+    centre = (P.l - P.toe_radius) * np.column_stack((np.cos(gamma), -np.sin(gamma)))
+    assert toes - hips == pytest.approx(centre - [0.0, P.toe_radius])
+    point_toe = dataclasses.replace(P, toe_radius=0.0)   # the paper's point toe at l
+    assert kin.toe_positions(point_toe, alpha, y_b, z_b, gamma) - hips == pytest.approx(
+        P.l * np.column_stack((np.cos(gamma), -np.sin(gamma))))
 
 
 def test_corners_rotate_nose_up_with_positive_alpha():
@@ -67,7 +73,7 @@ def test_legs_in_contact_use_the_toe_height_and_tolerance():
     alpha = 0.1
     z_b = kin.com_from_tail(P, alpha)[1]
     hip_z = z_b + np.array(P.leg_offsets) * math.sin(alpha)
-    gamma = np.arcsin(hip_z / P.l)
+    gamma = kin.touch_angle(P, hip_z)
     assert kin.toe_heights(P, alpha, z_b, gamma) == pytest.approx([0, 0, 0], abs=1e-15)
     assert kin.legs_in_contact(P, alpha, z_b, gamma).all()
     lifted = gamma - np.array([0.0, 0.2, 0.0])            # middle toe ~3 cm up
@@ -87,8 +93,9 @@ def test_toe_velocities_match_finite_differences():
             ey, ez = kin.com_from_tail(P, alpha)
             return kin.toe_positions(P, alpha, y_t + y_t_dot * t + ey, ez, gamma)[:, 0]
 
-        fd = (toes(h) - toes(-h)) / (2 * h)
-        assert kin.toe_velocities(P, a, ad, g, gd, y_t_dot) == pytest.approx(fd, abs=1e-7)
+        fd = (toes(h) - toes(-h)) / (2 * h)   # the lowest point, which moves with the toe's centre
+        rolling = -P.toe_radius * gd           # the material point there: the toe turns with its leg
+        assert kin.toe_velocities(P, a, ad, g, gd, y_t_dot) == pytest.approx(fd + rolling, abs=1e-7)
         stuck = kin.tail_velocity_stuck_rear(P, a, ad, g, gd)
         assert kin.toe_velocities(P, a, ad, g, gd, stuck)[0] == pytest.approx(0.0, abs=1e-12)
 
@@ -101,7 +108,7 @@ def test_pitch_from_leg_recovers_the_pitch_with_tail_and_toe_down():
         hip_z = (P.d + P.leg_offsets[leg]) * math.sin(alpha) + P.h * math.cos(alpha)
         if hip_z >= P.l:
             continue
-        g = math.asin(hip_z / P.l)
+        g = float(kin.touch_angle(P, hip_z))
         g = g if rng.random() < 0.5 else math.pi - g
         phi = float(kin.hip_angles(alpha, g))
         assert kin.pitch_from_leg(P, leg, phi) == pytest.approx(alpha, abs=1e-12)

@@ -25,7 +25,7 @@ LINO = load_surface("linoleum")
 
 def _random_problem(rng) -> ThrustProblem:
     contact = Contact.SLIDING if rng.random() < 0.5 else Contact.STUCK_REAR
-    surf = SurfaceParams("random", rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.5), 0.67, 0.6, 15.0,
+    surf = SurfaceParams("random", rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.5), 0.67,
                          tuple(rng.choice([0.1, 0.2, 0.5, 1.0], 3)))
     st = random_state(ROBOT, rng, contact, alpha_dot_range=(0.0, 8.0))
     gamma = kin.toe_angles(st.alpha, st.phi)

@@ -17,9 +17,9 @@ G = 9.81
 
 def quiet_params(**changes):
     """Sensor noise and bias off, so that readings are the model's own values."""
-    return PARAMS.replace(gyro_noise_density=0.0, gyro_bias_sigma=0.0, gyro_bias_walk=0.0,
-                          accel_noise_density=0.0, accel_bias_sigma=0.0, accel_bias_walk=0.0,
-                          battery_noise=0.0, **changes)
+    quiet = dict(gyro_noise_density=0.0, gyro_bias_sigma=0.0, gyro_bias_walk=0.0, accel_noise_density=0.0,
+                 accel_bias_sigma=0.0, accel_bias_walk=0.0, battery_noise=0.0)
+    return PARAMS.replace(override={"robot": quiet}, **changes)
 
 
 @pytest.fixture(scope="module", params=["planar", "3d"])
@@ -88,7 +88,7 @@ def test_upside_down_at_rest_lies_on_its_contact_face(sim):
     # the passive legs rest on their toes with (about) their own weight only
     assert g.toe_contact.all() and g.toe_normal_force.max() < ROBOT.leg_mass * G
     assert np.abs(g.leg_compression).max() < 1e-4
-    np.testing.assert_allclose(g.hip_angle, physical.default_hip_angles(ROBOT, PARAMS.toe_radius), atol=2e-3)
+    np.testing.assert_allclose(g.hip_angle, physical.default_hip_angles(ROBOT), atol=2e-3)
     # base_link upside down: its z points down; REP-145 raw specific force reads -g on z
     rot = g.orientation
     assert abs(rot[1]) == pytest.approx(1.0, abs=1e-3)
@@ -96,7 +96,7 @@ def test_upside_down_at_rest_lies_on_its_contact_face(sim):
 
 
 def test_start_pose_toes_are_ahead_of_the_hips():
-    phi = physical.default_hip_angles(ROBOT, PARAMS.toe_radius)
+    phi = physical.default_hip_angles(ROBOT)
     gamma = physical.wrap_angle(1.5 * math.pi - phi)  # CONVENTIONS, alpha = 0
     assert np.all((gamma > 0) & (gamma < math.pi / 2))
 

@@ -37,7 +37,7 @@ def test_default_file_loads_with_500_hz_control_period():
     ("dimension", "2d", "sim.dimension"),
     ("contact_solimp", [0.9, 0.5, 0.001], "sim.contact_solimp[1]"),
     ("contact_solimp", [0.9, 0.95], "sim.contact_solimp"),
-    ("encoder_counts_per_motor_rev", "many", "sim.encoder_counts_per_motor_rev"),
+    ("solver_iterations", "many", "sim.solver_iterations"),
 ])
 def test_out_of_range_value_names_the_key(key, value, fragment):
     with pytest.raises(ParameterError, match=fragment.replace("[", r"\[").replace("]", r"\]")):

@@ -71,30 +71,35 @@ def rest_samples(params, seed, n=2000):
     return sim, out
 
 
+def sensors(**changes):
+    """Sim settings whose simulated sensors have these data-sheet figures (robot.yaml overridden)."""
+    return PARAMS.replace(override={"robot": changes})
+
+
 def test_imu_white_noise_and_bias_have_the_configured_size():
-    params = PARAMS.replace(gyro_bias_walk=0.0, accel_bias_walk=0.0)
+    params = sensors(gyro_bias_walk=0.0, accel_bias_walk=0.0)
     sim, out = rest_samples(params, seed=3)
     gyro = np.array([s.gyro - s.truth.angular_velocity for s in out])
     accel = np.array([s.accel for s in out])
-    np.testing.assert_allclose(gyro.std(0), params.gyro_noise_density / math.sqrt(2 * DT), rtol=0.1)
-    np.testing.assert_allclose(accel.std(0), params.accel_noise_density / math.sqrt(2 * DT), rtol=0.1)
+    np.testing.assert_allclose(gyro.std(0), ROBOT.gyro_noise_density / math.sqrt(2 * DT), rtol=0.1)
+    np.testing.assert_allclose(accel.std(0), ROBOT.accel_noise_density / math.sqrt(2 * DT), rtol=0.1)
     # constant bias: the mean offset is the drawn bias (rest: true rate ~0, specific force (0, 0, -g))
     np.testing.assert_allclose(gyro.mean(0), sim._gyro.bias, atol=3 * gyro.std(0).max() / math.sqrt(len(out)))
     np.testing.assert_allclose(accel.mean(0) - [0.0, 0.0, -9.81], sim._accel.bias, atol=0.01)
-    assert np.abs(sim._gyro.bias).max() < 5 * params.gyro_bias_sigma
+    assert np.abs(sim._gyro.bias).max() < 5 * ROBOT.gyro_bias_sigma
 
 
 def test_gyro_bias_random_walk_grows_with_the_square_root_of_time():
-    params = PARAMS.replace(gyro_noise_density=0.0, gyro_bias_sigma=0.0)
+    params = sensors(gyro_noise_density=0.0, gyro_bias_sigma=0.0)
     drift = []
     for seed in range(12):
         sim, out = rest_samples(params, seed=seed, n=500)   # 1 s
         drift.extend(out[-1].gyro - out[-1].truth.angular_velocity)
-    assert np.std(drift) == pytest.approx(params.gyro_bias_walk * math.sqrt(500 * DT), rel=0.3)
+    assert np.std(drift) == pytest.approx(ROBOT.gyro_bias_walk * math.sqrt(500 * DT), rel=0.3)
 
 
 def test_encoders_quantize_the_hip_angle_to_counts_of_the_motor_shaft():
-    res = physical.encoder_resolution(ROBOT, PARAMS.encoder_counts_per_motor_rev)
+    res = ROBOT.encoder_resolution
     assert 2 * math.pi / res == pytest.approx(2000 / ROBOT.m_g)   # 500 lines x4, through the gear
     sim = Simulator(ROBOT, PARAMS, SURFACE, seed=0)
     sim.reset(Pose(z=1.0, hip_angles=[0.0] * 6), settle=False)
@@ -117,7 +122,7 @@ def test_battery_measurement_is_the_supply_with_noise():
     _, out = rest_samples(PARAMS, seed=2, n=400)
     v = np.array([s.battery_voltage for s in out])
     assert v.mean() == pytest.approx(PARAMS.battery_voltage, abs=0.02)
-    assert v.std() == pytest.approx(PARAMS.battery_noise, rel=0.15)
+    assert v.std() == pytest.approx(ROBOT.battery_noise, rel=0.15)
 
 
 def test_ground_truth_toe_flags_separate_sliding_from_sticking():

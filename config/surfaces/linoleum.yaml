@@ -7,6 +7,4 @@
       mu_t: 0.39            # [-] toe-ground Coulomb friction (Fig. 8 best fit)
       mu_b: 0.4             # [-] body-ground Coulomb friction (Sec. VI-A)
       k_r: 0.67             # [-] front-leg impact restitution, eq. (16)
-      stiction_pitch: 0.35  # [rad] detector armed beyond this pitch (front and middle legs in flight)
-      stiction_alpha_dd_jump: 5.0   # [rad/s^2] rise of filtered pitch acceleration that marks rear-toe stick (why 5: control/stiction.py)
       torque_scale: [1.0, 1.0, 1.0] # [-] per pair (rear, middle, front) factor on the limits (14)

@@ -15,8 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from rhex_flip.model.dynamics import GRAVITY
+from rhex_flip.model.params import RobotParams
 
 from . import quaternion as quat
+from .inertial_velocity import InertialVelocity
 WORLD_Y = np.array([0.0, 1.0, 0.0])
 
 
@@ -50,13 +52,21 @@ class AttitudeEstimate:
     bias: np.ndarray       # [rad/s] gyro bias estimate
     at_rest: bool
     kinematic_reset: bool
+    velocity: np.ndarray   # [m/s] COM velocity in the world since the last rest (nan without the robot's data)
+    velocity_sigma: float  # [m/s] its 1-sigma per axis
 
 
 class AttitudeEstimator:
     """Integrates gyro samples; call update() at the IMU rate."""
 
-    def __init__(self, config: AttitudeConfig = AttitudeConfig(), q0=None, bias0=None):
+    def __init__(self, config: AttitudeConfig = AttitudeConfig(), q0=None, bias0=None,
+                 robot: RobotParams | None = None):
+        """robot: the sensors' data-sheet figures, for the body velocity and its sigma (None: no velocity)."""
         self.cfg = config
+        self.velocity = InertialVelocity(robot) if robot is not None else None
+        # [rad] at rest, a kinematic pitch within 3 sigma of the accelerometer's bias-limited tilt is trusted
+        bias = robot.accel_bias_sigma if robot is not None else 0.05
+        self._rest_window = 3.0 * bias / GRAVITY
         self.q = quat.normalized(q0) if q0 is not None else np.array([1.0, 0.0, 0.0, 0.0])
         self.bias = np.zeros(3) if bias0 is None else np.asarray(bias0, float).copy()
         self._rest_for = 0.0
@@ -128,7 +138,13 @@ class AttitudeEstimator:
         reset = False
         if kinematic_pitch is not None and math.isfinite(kinematic_pitch):
             if at_rest:
-                reset = self.reset_pitch(kinematic_pitch)
+                # At rest the accelerometer sees the tilt to its bias over g; the legs' kinematics is exact
+                # on a flat belly but reads a propping, compressed leg high (1 cm over the 0.47 m lever
+                # is 0.02 rad): trust it only where it agrees with the accelerometer's own tilt that closely
+                # (not with the estimate, which a slowly moving leg would otherwise ratchet away).
+                tilt = quat.paper_pitch(quat.level_with_heading(self._accel_lp))
+                if abs(math.remainder(kinematic_pitch - tilt, 2.0 * math.pi)) <= self._rest_window:
+                    reset = self.reset_pitch(kinematic_pitch)
             elif self._since_impact <= cfg.reset_hold and not self._impact_reset_done:
                 # One reset per collision, at its first accepted sample: the front legs
                 # have barely compressed then. Repeated resets while they compress would
@@ -142,14 +158,19 @@ class AttitudeEstimator:
             a = 1.0 - math.exp(-2.0 * math.pi * cfg.accel_cutoff * dt)
             self._accel_f += a * (raw - self._accel_f)
         self._prev_rate = rate
+        if self.velocity is not None:
+            v, v_sigma = self.velocity.update(self.q, accel, dt, at_rest)
+        else:
+            v, v_sigma = np.full(3, np.nan), math.nan
         return AttitudeEstimate(self.q.copy(), quat.paper_pitch(self.q), rate, self._accel_f,
-                                self.bias.copy(), at_rest, reset)
+                                self.bias.copy(), at_rest, reset, v, v_sigma)
 
-    def reset_pitch(self, alpha: float) -> bool:
-        """Rotate the estimate about world y so that its pitch becomes alpha (roll, yaw kept)."""
+    def reset_pitch(self, alpha: float, window: float | None = None) -> bool:
+        """Rotate the estimate about world y so that its pitch becomes alpha (roll, yaw kept), unless
+        alpha is farther than window (default reset_window) from the estimate."""
         delta = alpha - quat.paper_pitch(self.q)
         delta = math.atan2(math.sin(delta), math.cos(delta))
-        if abs(delta) > self.cfg.reset_window:
+        if abs(delta) > (self.cfg.reset_window if window is None else window):
             return False
         # alpha is counter-clockwise in the x-z plane, i.e. about world -y.
         self.q = quat.normalized(quat.multiply(quat.from_axis_angle(-WORLD_Y, delta), self.q))

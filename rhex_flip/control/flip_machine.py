@@ -59,6 +59,7 @@ class Measurement:
     battery_voltage: float      # [V]
     in_contact: np.ndarray      # (3,) bool, pairs that reach the ground
     rear_toe_stuck: bool
+    compression: np.ndarray | None = None  # (3,) [m] estimated radial leg compression (nan: not touching)
 
     def pair_angle(self) -> np.ndarray:
         """Mean hip angle of each pair (left and right legs move together)."""
@@ -121,6 +122,10 @@ class FlipConfig:
     push_after_flip: bool = True     # past FLIPPED, toes still down keep thrusting until land_pitch
     land_gain: float = 0.5           # [-] share of kp, kd for the landing PD to the standing pose
     rest_rate: float = 0.05          # [rad/s] |pitch rate| below this counts as at rest
+    stall_rate: float = 0.1          # [rad/s] a thrust whose pitch rate stays below this for stall_time has stalled
+    stall_time: float = 0.1          # [s] ... as has one whose T(q) stays empty that long: it ends (-> Apex)
+    contact_debounce: int = 3        # [samples] no leg touching this long ends a thrust (one sample is noise)
+    phase_timeout: float = 1.5       # [s] Ascent, Descent or Collision lasting longer aborts the attempt
     min_apex_gain: float = 0.005     # [rad] an apex no higher than the last one + this ends the attempt
     abort_pitch: float = -0.35       # [rad] nose-down beyond this aborts
     stale_timeout: float = 0.05      # [s] a gap this long between measurements (or one going back in
@@ -151,6 +156,8 @@ class _Attempt:
     pose_i: np.ndarray = field(default_factory=lambda: np.zeros(3))
     touched: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=bool))  # legs down in this fallback
     landing: bool = False             # after FLIPPED: past the tail end face, legs to the standing pose
+    stalled_since: float | None = None  # [s] since when the thrust stalls (pitch rate ~0 or T(q) empty)
+    no_contact: int = 0               # consecutive samples of a thrust with no leg touching
 
 
 class FlipMachine:
@@ -165,8 +172,8 @@ class FlipMachine:
         self.tip_over_pitch = math.pi / 2 - math.atan2(robot.h, robot.d)
         # Standing on the tail end face, the COM passes over its far corner (-d, +h) here.
         self.land_pitch = math.pi - self.tip_over_pitch + config.land_margin
-        # Start pose: toes touch the ground with the body flat (sin gamma = h / l).
-        self.touch_gamma = math.asin(min(robot.h / robot.l, 1.0))
+        # Start pose: toes touch the ground with the body flat (hips at height h).
+        self.touch_gamma = float(kin.touch_angle(robot, robot.h))
         # Fixed pre-impact pose (Sec. IV-C): front leg vertical when its toe meets the ground.
         self.impact_pitch = self._front_touch_pitch(config.impact_gamma_front)
         self.pre_impact_phi = self._pre_impact_targets()
@@ -209,6 +216,9 @@ class FlipMachine:
             elif m.pitch < cfg.abort_pitch:
                 a.message = f"pitch {m.pitch:.2f} rad below the abort limit {cfg.abort_pitch} rad"
                 self._enter(Phase.ABORTED, m.t)
+        if self.phase in (Phase.ASCENT, Phase.DESCENT, Phase.COLLISION) and m.t - a.t_phase > cfg.phase_timeout:
+            a.message = f"{self.phase.name} lasted over {cfg.phase_timeout} s (pitch {m.pitch:.2f} rad): aborted"
+            self._enter(Phase.ABORTED, m.t)
         handler = getattr(self, f"_on_{self.phase.name.lower()}")
         torque, thrust = handler(m)
         torque = self._limit(np.asarray(torque, dtype=float), m)
@@ -326,10 +336,13 @@ class FlipMachine:
 
     # -- helpers -------------------------------------------------------------
     def _thrust(self, m: Measurement, phase: Phase):
-        if m.pitch_rate < -self.cfg.rest_rate and m.t - self.a.t_phase > 0.1:
+        a, cfg = self.a, self.cfg
+        if m.pitch_rate < -cfg.rest_rate and m.t - a.t_phase > 0.1:
             # The thrust can no longer hold the pitch up: it is over.
-            self._enter(Phase.APEX, m.t)
-            return self._on_apex(m)
+            return self._end_thrust(m)
+        if a.stalled_since is not None and m.t - a.stalled_since >= cfg.stall_time:
+            # Stalled: no pitch rate, or no allowed torque, for stall_time. Fall back and pump again.
+            return self._end_thrust(m)
         active = np.asarray(m.in_contact, dtype=bool).copy()
         reach = np.zeros(3, dtype=bool)
         if phase == Phase.FALLBACK:
@@ -342,12 +355,15 @@ class FlipMachine:
             reachable = kin.legs_reach(self.robot, m.pitch, z_b) & (gamma < math.pi / 2)
             reach[:2] = reachable[:2] & ~active[:2] & ~self.a.touched[:2]
             self.a.touched |= active
-        if not active.any() and not reach.any():
+        a.no_contact = 0 if (active.any() or reach.any()) else a.no_contact + 1
+        if a.no_contact >= cfg.contact_debounce:
             self._enter(Phase.ASCENT, m.t)
             return self._on_ascent(m)
         if not active.any():
+            self._stall(m, ok=True)
             return np.repeat(np.where(reach, -self.cfg.reach_torque, 0.0), 2), None
         cmd = self.policy.thrust(m, active, phase)
+        self._stall(m, ok=cmd.ok)
         if not cmd.ok or not np.all(np.isfinite(cmd.pair_torque)):
             # No consistent model or empty T(q) (e.g. a toe that the kinematics
             # still counts as down has left the ground): command nothing this
@@ -361,12 +377,25 @@ class FlipMachine:
         pair = np.where(active, cmd.pair_torque / 2.0, np.where(reach, -self.cfg.reach_torque, 0.0))
         return np.repeat(pair, 2), cmd
 
+    def _stall(self, m: Measurement, ok: bool) -> None:
+        """Track since when the thrust stalls: pitch rate below stall_rate, or T(q) empty."""
+        stalled = (not ok) or abs(m.pitch_rate) < self.cfg.stall_rate
+        if not stalled:
+            self.a.stalled_since = None
+        elif self.a.stalled_since is None:
+            self.a.stalled_since = m.t
+
+    def _end_thrust(self, m: Measurement):
+        self._enter(Phase.APEX, m.t)
+        return self._on_apex(m)
+
     def _pre_impact_targets(self) -> np.ndarray:
         """Fixed hip angles for the fall (Sec. IV-C): the front leg vertical at impact, the
         middle and rear toes just clear of the ground then, ready to thrust on decompression."""
         p, a = self.robot, self.impact_pitch
         hip_z = (p.d + np.asarray(p.leg_offsets)) * math.sin(a) + p.h * math.cos(a)
-        gamma = np.arcsin(np.clip((hip_z - self.cfg.impact_clearance) / p.l, 0.0, 1.0))
+        lowest, highest = p.toe_radius, p.l   # hip heights of a horizontal and a vertical touching leg
+        gamma = kin.touch_angle(p, np.clip(hip_z - self.cfg.impact_clearance, lowest, highest))
         gamma[2] = self.cfg.impact_gamma_front
         return np.repeat(kin.hip_angles(a, gamma), 2)
 
@@ -381,9 +410,9 @@ class FlipMachine:
     def _front_touch_pitch(self, gamma_front: float) -> float:
         """Pitch at which the front toe, at angle gamma_front, touches with the tail down."""
         p = self.robot
-        # (d + d3) sin a + h cos a = l sin(gamma)
+        # (d + d3) sin a + h cos a = (l - r) sin(gamma) + r: the hip height of a touching round toe
         r = math.hypot(p.d + p.leg_offsets[2], p.h)
-        s = p.l * math.sin(gamma_front) / r
+        s = ((p.l - p.toe_radius) * math.sin(gamma_front) + p.toe_radius) / r
         return math.asin(max(min(s, 1.0), -1.0)) - math.atan2(p.h, p.d + p.leg_offsets[2])
 
     def _limit(self, torque: np.ndarray, m: Measurement) -> np.ndarray:
@@ -397,6 +426,7 @@ class FlipMachine:
     def _enter(self, phase: Phase, t: float) -> None:
         self.phase = phase
         self.a.t_phase = t
+        self.a.stalled_since, self.a.no_contact = None, 0
 
 
 def _replace(cfg: FlipConfig, **kw) -> FlipConfig:

@@ -302,6 +302,74 @@ def stuck_rear_toe(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot,
     return r.finish(Contact.STUCK_REAR, status, detail, K, k0, r.mu_bar_b)
 
 
+SPRING_NAMES = ("alpha_dd", "F_zc", "y_t_dd")
+
+
+def spring_loaded(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, gamma, in_contact, compression,
+                  stuck_rear: bool, sliding: Sliding = OPERATING_REGION) -> Affine:
+    """The tail-down body with each touching leg's spring force known: [alpha_dd, F_zc, y_t_dd](tau).
+
+    The rigid models above let the toe forces take whatever value the rigid
+    chain needs; RHex's legs are 1900 N/m springs that carry, at any instant,
+    the radial force C_i = n k max(delta_i, 0) of their compression delta_i
+    (n motors per pair). With C_i given (docs/CONVENTIONS.md, "Spring-loaded
+    legs"), a massless leg whose round toe is
+    - stuck: takes the ground force G from C_i and the hip torque tau_i,
+          sin g G_z - cos g G_y = C_i,
+          l_c cos g G_z + (l_c sin g + r) G_y = -tau_i,      l_c = l - r - delta_i;
+    - sliding: has G on its friction cone, G_y = mu_bar_i G_z, so
+          G_z = C_i / (sin g - mu_bar_i cos g),
+      and its torque acts on the body only as the motor's reaction (what it
+      does not balance turns the rotor and, within milliseconds, the spring).
+    The body then has the tail corner on the ground, sliding with mu_bar_b:
+        sum G_z + F_zc - m g = m (e_y alpha_dd - e_z alpha_dot^2)
+        sum (hip_i - com) x G_i - sum tau_i + (tail - com) x (mu_bar_b, 1) F_zc = I alpha_dd
+        sum G_y + mu_bar_b F_zc = m (y_t_dd - e_z alpha_dd - e_y alpha_dot^2)
+    Legs not in contact carry nothing and their torque does not act (massless
+    legs, as in the rigid models).
+    """
+    alpha, alpha_dot, gamma, contact = _inputs(robot, surface, alpha, alpha_dot, gamma, in_contact, sliding)
+    delta = np.nan_to_num(vector("compression", np.where(contact, compression, 0.0), 3, -1.0, 1.0))
+    m, I, r = robot.m, robot.I, robot.toe_radius
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    e_y, e_z = robot.d * ca - robot.h * sa, robot.d * sa + robot.h * ca
+    mu_bar_b = -surface.mu_b * sliding.tail
+    # ground forces of each leg, affine in tau: G_z = gz0 + gzt tau_i, G_y = gy0 + gyt tau_i
+    force = np.zeros((2, 3))   # rows: G_z, G_y offsets per leg
+    per_tau = np.zeros((2, 3))
+    for i in range(3):
+        if not contact[i]:
+            continue
+        g = float(gamma[i])
+        cg, sg = math.cos(g), math.sin(g)
+        c_i = robot.motors_per_pair * robot.leg_stiffness * max(float(delta[i]), 0.0)
+        if i == 0 and stuck_rear:
+            l_c = robot.l - r - float(delta[i])
+            det = l_c + r * sg
+            force[:, i] = (c_i * (l_c * sg + r) / det, -l_c * cg * c_i / det)
+            per_tau[:, i] = (-cg / det, -sg / det)
+        else:
+            mu_bar = -surface.mu_t * sliding.toes[i]
+            gz = c_i / (sg - mu_bar * cg) if abs(sg - mu_bar * cg) > 1e-9 else 0.0
+            force[:, i] = (gz, mu_bar * gz)
+    d_i = np.asarray(robot.leg_offsets)
+    hy, hz = d_i * ca, d_i * sa
+    on = contact.astype(float)
+    # moment of G about the COM: hy G_z - hz G_y; the motors' reaction -tau on the body
+    m0 = float(np.sum(hy * force[0] - hz * force[1]))
+    mt = hy * per_tau[0] - hz * per_tau[1] - on
+    # unknowns x = [alpha_dd, F_zc]:  [m e_y, -1; I, e_y - mu_bar_b e_z] x = rhs
+    A = np.array([[m * e_y, -1.0], [I, e_y - mu_bar_b * e_z]])
+    rhs0 = np.array([force[0].sum() - m * GRAVITY + m * e_z * alpha_dot ** 2, m0])
+    rhst = np.vstack((per_tau[0], mt))
+    inv = np.linalg.inv(A)
+    x0, xt = inv @ rhs0, inv @ rhst
+    # y_t_dd from the y balance
+    y0 = (force[1].sum() + mu_bar_b * x0[1]) / m + e_z * x0[0] + e_y * alpha_dot ** 2
+    yt = (per_tau[1] + mu_bar_b * xt[1]) / m + e_z * xt[0]
+    return Affine(np.array([x0[0], x0[1], y0]), np.vstack((xt[0], xt[1], yt)), SPRING_NAMES)
+
+
 BUILDERS = {Contact.FREE: free_body, Contact.SLIDING: sliding_toes, Contact.STUCK_REAR: stuck_rear_toe}
 
 

@@ -5,6 +5,10 @@ velocities for checking assumed sliding directions, and the pitch implied by
 a leg angle when the tail corner and that toe both touch the ground (the
 estimator's orientation reset after a collision).
 
+The toe is round (robot.toe_radius r, its far surface at l from the hip):
+it touches the ground at its lowest point, hip + (l - r) u + (0, -r) with u
+the leg's direction, and rolls with the leg. r = 0 is the paper's point toe.
+
 Conventions (docs/CONVENTIONS.md): plane (y, z) = world (x, z); alpha
 nose-up positive; body point (along, across) sits at
 COM + along * (cos a, sin a) + across * (-sin a, cos a); hips at (d_i, 0),
@@ -68,9 +72,10 @@ def hip_positions(p: RobotParams, alpha: float, y_b: float, z_b: float) -> np.nd
 
 
 def toe_positions(p: RobotParams, alpha: float, y_b: float, z_b: float, gamma) -> np.ndarray:
-    """Toes at hip + l (cos gamma_i, -sin gamma_i): array (3, 2)."""
+    """Lowest points of the toes, hip + (l - r) (cos gamma_i, -sin gamma_i) - (0, r): array (3, 2)."""
     g = vector("gamma", gamma)
-    return hip_positions(p, alpha, y_b, z_b) + p.l * np.column_stack((np.cos(g), -np.sin(g)))
+    reach = p.l - p.toe_radius
+    return hip_positions(p, alpha, y_b, z_b) + np.column_stack((reach * np.cos(g), -reach * np.sin(g) - p.toe_radius))
 
 
 def body_clearance(p: RobotParams, alpha: float, z_b: float) -> float:
@@ -85,9 +90,16 @@ def legs_reach(p: RobotParams, alpha: float, z_b: float) -> np.ndarray:
 
 
 def toe_heights(p: RobotParams, alpha: float, z_b: float, gamma) -> np.ndarray:
-    """Toe heights above the ground for toe angles gamma (negative: a rigid leg would penetrate)."""
+    """Heights of the toes' lowest points above the ground (negative: a rigid leg would penetrate)."""
     g = vector("gamma", gamma)
-    return z_b + np.asarray(p.leg_offsets) * math.sin(alpha) - p.l * np.sin(g)
+    return z_b + np.asarray(p.leg_offsets) * math.sin(alpha) - (p.l - p.toe_radius) * np.sin(g) - p.toe_radius
+
+
+def touch_angle(p: RobotParams, hip_z) -> np.ndarray:
+    """Toe angle(s) gamma in [0, pi/2] at which a toe whose hip is hip_z above the ground just touches it
+    ((l - r) sin gamma + r = hip_z); nan where the hip is too high."""
+    s = (np.asarray(hip_z, dtype=float) - p.toe_radius) / (p.l - p.toe_radius)
+    return np.where((s >= 0.0) & (s <= 1.0), np.arcsin(np.clip(s, 0.0, 1.0)), np.nan)
 
 
 def legs_in_contact(p: RobotParams, alpha: float, z_b: float, gamma, tol: float = 0.005) -> np.ndarray:
@@ -107,10 +119,12 @@ def _hip_from_tail(p: RobotParams, alpha: float) -> tuple[np.ndarray, np.ndarray
 
 
 def toe_velocities(p: RobotParams, alpha: float, alpha_dot: float, gamma, gamma_dot, y_t_dot: float) -> np.ndarray:
-    """Horizontal toe velocities y_i_dot given the tail corner's horizontal velocity y_t_dot."""
+    """Horizontal velocities y_i_dot of the toes' ground-contact material points, rigid legs, given the
+    tail corner's horizontal velocity y_t_dot (the round toe rolls with its leg: its lowest point moves
+    ((l - r) sin gamma + r) gamma_dot back relative to the hip)."""
     g, gd = vector("gamma", gamma), vector("gamma_dot", gamma_dot)
     _, r_z = _hip_from_tail(p, alpha)
-    return y_t_dot - alpha_dot * r_z - p.l * np.sin(g) * gd
+    return y_t_dot - alpha_dot * r_z - ((p.l - p.toe_radius) * np.sin(g) + p.toe_radius) * gd
 
 
 def tail_velocity_stuck_rear(p: RobotParams, alpha: float, alpha_dot: float, gamma, gamma_dot) -> float:
@@ -122,26 +136,29 @@ def pitch_from_leg(p: RobotParams, leg: int, phi: float) -> float | None:
     """Pitch alpha at which the tail corner and toe ``leg`` both touch the ground, given its hip angle phi.
 
     With the tail corner on the ground the hip is at height
-    (d + d_i) sin a + h cos a, and the toe is on the ground when that equals
-    l sin(gamma) = -l cos(a + phi). Hence
-    tan a = -(h + l cos phi) / (d + d_i - l sin phi), solved in closed form.
-    Returns None when no solution puts the tail corner lowest (0 <= a <= pi/2,
-    eq. 1) with the toe below its hip.
+    (d + d_i) sin a + h cos a, and the round toe is on the ground when that
+    equals (l - r) sin(gamma) + r = r - (l - r) cos(a + phi). Hence
+    A sin a + B cos a = r with A = d + d_i - (l - r) sin phi and
+    B = h + (l - r) cos phi, solved in closed form. Returns None when no
+    solution puts the tail corner lowest (0 <= a <= pi/2, eq. 1) with the toe
+    below its hip.
     """
     if leg not in (0, 1, 2):
         raise ModelInputError(f"input 'leg' = {leg!r} must be 0 (rear), 1 (middle) or 2 (front)")
     phi = scalar("phi", phi)
-    a_coef = p.d + p.leg_offsets[leg] - p.l * math.sin(phi)
-    b_coef = p.h + p.l * math.cos(phi)
-    if abs(a_coef) + abs(b_coef) < 1e-12:
-        return None  # every pitch satisfies the toe equation: the pitch is not observable
-    alpha = math.atan2(-b_coef, a_coef) % math.pi  # the other root, alpha + pi, is never in range
-    if not 0.0 <= alpha <= 0.5 * math.pi:
-        return None
-    gamma = float(toe_angles(alpha, phi))
-    if not 0.0 < gamma < math.pi:
-        return None
-    return alpha
+    reach, r = p.l - p.toe_radius, p.toe_radius
+    a_coef = p.d + p.leg_offsets[leg] - reach * math.sin(phi)
+    b_coef = p.h + reach * math.cos(phi)
+    norm = math.hypot(a_coef, b_coef)
+    if norm < 1e-12 or r > norm:
+        return None  # no pitch, or every pitch, satisfies the toe equation: the pitch is not observable
+    base = math.atan2(b_coef, a_coef)   # A sin a + B cos a = norm sin(a + base)
+    s = math.asin(r / norm)
+    for alpha in (s - base, math.pi - s - base):
+        alpha = math.remainder(alpha, 2.0 * math.pi)
+        if 0.0 <= alpha <= 0.5 * math.pi and 0.0 < float(toe_angles(alpha, phi)) < math.pi:
+            return alpha
+    return None
 
 
 def swing_through_air(alpha: float, phi, target_phi) -> np.ndarray:

@@ -99,7 +99,18 @@ _ROBOT_RANGES = {
     "motors_per_pair": (1, 4, False, False),
     "rotor_inertia": (0.0, 1.0, False, False),
     "v_nominal": (0.0, 100.0, True, False),
+    "toe_radius": (0.0, 0.1, False, False),
+    "gyro_noise_density": (0.0, 1.0, False, False),
+    "gyro_bias_sigma": (0.0, 10.0, False, False),
+    "gyro_bias_walk": (0.0, 1.0, False, False),
+    "accel_noise_density": (0.0, 10.0, False, False),
+    "accel_bias_sigma": (0.0, 10.0, False, False),
+    "accel_bias_walk": (0.0, 10.0, False, False),
+    "accel_range": (0.0, 1e4, True, False),
+    "encoder_counts_per_motor_rev": (1, 10_000_000, False, False),
+    "battery_noise": (0.0, 10.0, False, False),
 }
+ROBOT_INTEGERS = ("motors_per_pair", "encoder_counts_per_motor_rev")  # robot keys that are whole numbers
 
 
 @dataclass(frozen=True)
@@ -125,6 +136,16 @@ class RobotParams:
     motors_per_pair: int
     rotor_inertia: float
     v_nominal: float
+    toe_radius: float
+    gyro_noise_density: float
+    gyro_bias_sigma: float
+    gyro_bias_walk: float
+    accel_noise_density: float
+    accel_bias_sigma: float
+    accel_bias_walk: float
+    accel_range: float
+    encoder_counts_per_motor_rev: int
+    battery_noise: float
 
     @classmethod
     def from_dict(cls, values: dict) -> "RobotParams":
@@ -138,14 +159,22 @@ class RobotParams:
         out = {}
         for name, (lo, hi, lo_open, hi_open) in _ROBOT_RANGES.items():
             out[name] = _check(f"robot.{name}", values[name], lo, hi, lo_open=lo_open, hi_open=hi_open)
-        if out["motors_per_pair"] != int(out["motors_per_pair"]):
-            raise ParameterError(f"parameter 'robot.motors_per_pair' = {values['motors_per_pair']!r} must be an integer")
-        out["motors_per_pair"] = int(out["motors_per_pair"])
+        for name in ROBOT_INTEGERS:
+            if out[name] != int(out[name]):
+                raise ParameterError(f"parameter 'robot.{name}' = {values[name]!r} must be an integer")
+            out[name] = int(out[name])
+        if out["toe_radius"] >= min(out["h"], out["l"]):
+            raise ParameterError(f"parameter 'robot.toe_radius' = {out['toe_radius']} must be below robot.h = {out['h']}")
         offs = _triple("robot.leg_offsets", values["leg_offsets"], -out["d"], out["d"])
         if not offs[0] < offs[1] < offs[2]:
             raise ParameterError(f"parameter 'robot.leg_offsets' = {list(offs)} must be ordered rear < middle < front")
         out["leg_offsets"] = offs
         return cls(**out)
+
+    @property
+    def encoder_resolution(self) -> float:
+        """Hip angle per encoder count [rad]: the encoder is on the motor, m_g rev of hip per motor rev."""
+        return 2.0 * math.pi * self.m_g / self.encoder_counts_per_motor_rev
 
     @property
     def r_total(self) -> float:
@@ -157,21 +186,17 @@ _SURFACE_RANGES = {
     "mu_t": (0.0, 2.0, True, True),
     "mu_b": (0.0, 2.0, True, True),
     "k_r": (0.0, 1.0, False, False),
-    "stiction_pitch": (0.0, math.pi, False, False),
-    "stiction_alpha_dd_jump": (0.0, 1e4, True, False),
 }
 
 
 @dataclass(frozen=True)
 class SurfaceParams:
-    """Per-surface values: friction, restitution, stiction detector, torque scale."""
+    """Per-surface values: friction, restitution, torque scale."""
 
     name: str
     mu_t: float
     mu_b: float
     k_r: float
-    stiction_pitch: float
-    stiction_alpha_dd_jump: float
     torque_scale: tuple[float, float, float]
 
     @classmethod

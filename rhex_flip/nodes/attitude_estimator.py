@@ -42,10 +42,9 @@ class AttitudeEstimatorNode(Node):
                                  "[rad] kinematic pitch farther than this from the estimate is refused", 0.0, 1.0),
             reset_hold=declare(self, "reset_hold", d.reset_hold, "[s] resets allowed this long after an impact", 0.0, 1.0),
         )
-        self.gyro_noise = declare(self, "gyro_noise_density", 0.001,
-                                  "[rad/s/sqrt(Hz)] gyro noise, for the published covariances", 0.0, 1.0)
+        self.gyro_noise = self.robot.gyro_noise_density   # for the published covariances (robot.yaml)
         self.frame = declare(self, "world_frame", "odom", "frame of the published orientation")
-        self.est = AttitudeEstimator(cfg)
+        self.est = AttitudeEstimator(cfg, robot=self.robot)
         self.diag = Diagnostics(self, "attitude")
         self.pub_imu = self.create_publisher(Imu, "imu/data", 10)
         self.pub_att = self.create_publisher(Attitude, "rhex/attitude", 10)
@@ -87,7 +86,7 @@ class AttitudeEstimatorNode(Node):
         except ValueError as exc:
             self.diag.error(f"IMU sample rejected: {exc}", "rejected_imu")
             return
-        if not all(math.isfinite(v) for v in (e.pitch, e.pitch_rate, e.pitch_acceleration, *e.q)):
+        if not all(math.isfinite(v) for v in (e.pitch, e.pitch_rate, e.pitch_acceleration, *e.q, *e.velocity)):
             self.diag.error("estimate not finite: not published", "rejected_estimate")
             return
         self._last_ns = t
@@ -98,7 +97,8 @@ class AttitudeEstimatorNode(Node):
     def publish(self, raw: Imu, e):
         w, x, y, z = e.q
         att = Attitude(pitch=e.pitch, pitch_rate=e.pitch_rate, pitch_acceleration=e.pitch_acceleration,
-                       kinematic_reset=e.kinematic_reset)
+                       kinematic_reset=e.kinematic_reset, velocity_sigma=float(e.velocity_sigma), at_rest=e.at_rest)
+        att.velocity.x, att.velocity.y, att.velocity.z = (float(v) for v in e.velocity)
         att.header.stamp = raw.header.stamp
         att.header.frame_id = self.frame
         att.orientation.x, att.orientation.y, att.orientation.z, att.orientation.w = x, y, z, w

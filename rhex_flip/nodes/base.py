@@ -52,7 +52,7 @@ def _declare_section(node: Node, section: str, defaults: dict, read_only=True) -
         if key in table:
             lo, hi, _, _ = table[key]
             hi = min(hi, 1e300)
-            default = float(default) if not isinstance(default, int) or key != "motors_per_pair" else default
+            default = default if isinstance(default, int) and key in P.ROBOT_INTEGERS else float(default)
             out[key] = declare(node, name, default, f"{section} constant '{key}' (config/{section}.yaml)",
                                lo, hi, read_only=read_only)
         else:

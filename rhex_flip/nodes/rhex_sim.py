@@ -314,8 +314,8 @@ class RhexSimNode(Node):
         imu.orientation_covariance[0] = -1.0  # REP-145: no orientation in a raw IMU message
         imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (float(v) for v in s.gyro)
         imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (float(v) for v in s.accel)
-        sp = self.sim.sim_params
-        gv, av = sp.gyro_noise_density ** 2 / (2 * self.period), sp.accel_noise_density ** 2 / (2 * self.period)
+        pr = self.sim.plant_robot
+        gv, av = pr.gyro_noise_density ** 2 / (2 * self.period), pr.accel_noise_density ** 2 / (2 * self.period)
         imu.angular_velocity_covariance = [gv, 0.0, 0.0, 0.0, gv, 0.0, 0.0, 0.0, gv]
         imu.linear_acceleration_covariance = [av, 0.0, 0.0, 0.0, av, 0.0, 0.0, 0.0, av]
         return imu
@@ -338,6 +338,7 @@ class RhexSimNode(Node):
             v = [slip[k] for k in (i, i + 1) if touch[k]]
             pairs.append(sum(v) / len(v) if v else 0.0)
         msg.toe_slip_velocity = pairs
+        msg.leg_compression = [float(v) for v in g.leg_compression.reshape(3, 2).mean(1)]
         return msg
 
     # -- reset service -----------------------------------------------------------------

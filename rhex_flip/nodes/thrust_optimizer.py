@@ -79,9 +79,12 @@ class ThrustOptimizerNode(Node):
         )
         self.lp_method = declare(self, "lp_method", "geometric", "LP solver: 'geometric', 'osqp' or 'highs'")
         self.tail_margin = declare(self, "tail_force_margin", DEFAULT_TAIL_FORCE_MARGIN,
-                                   "[N] the LP keeps the model's tail normal force above this (0: the paper's F_zc >= 0); "
-                                   "the rigid model misses the compliant legs' stored energy, so 0 lets the tail lift; "
-                                   "too high and no thrust can flip", 0.0, 80.0)
+                                   "[N] the LP keeps the tail normal force above this in the rigid and in the "
+                                   "spring-loaded model (0: the paper's F_zc >= 0); too high and no thrust can flip",
+                                   0.0, 80.0)
+        self.spring_aware = declare(self, "spring_aware", True,
+                                    "keep the tail down also with the legs' measured spring forces (false: the "
+                                    "paper's rigid model alone, whose tail constraint the compliant legs defeat)")
         self.input_timeout = declare(self, "input_timeout", 0.02,
                                      "[s] inputs older than this (node clock) give zero torque", 0.001, 1.0)
         self.machine = self.make_machine(self.controller)
@@ -112,7 +115,8 @@ class ThrustOptimizerNode(Node):
         if controller == "open_loop":
             policy = OpenLoopSweep(self.sweep_cfg)
         else:
-            policy = MaxThrust(self.robot, self.surface, method=self.lp_method, tail_force_margin=self.tail_margin)
+            policy = MaxThrust(self.robot, self.surface, method=self.lp_method, tail_force_margin=self.tail_margin,
+                               spring_aware=self.spring_aware)
         return FlipMachine(self.robot, self.surface, policy, self.flip_cfg)
 
     def now(self) -> float:
@@ -137,7 +141,8 @@ class ThrustOptimizerNode(Node):
         v, v_t = (bat[1], bat[0] * 1e-9) if bat else (math.nan, -math.inf)
         m = Measurement(t=t, pitch=att.pitch, pitch_rate=att.pitch_rate, pitch_acceleration=att.pitch_acceleration,
                         hip_angle=np.asarray(js.position, float), hip_speed=np.asarray(js.velocity, float),
-                        battery_voltage=v, in_contact=np.asarray(c.in_contact, bool), rear_toe_stuck=c.rear_toe_stuck)
+                        battery_voltage=v, in_contact=np.asarray(c.in_contact, bool), rear_toe_stuck=c.rear_toe_stuck,
+                        compression=np.asarray(c.compression, float))
         values = np.concatenate(([m.pitch, m.pitch_rate, m.pitch_acceleration, m.battery_voltage], m.hip_angle, m.hip_speed))
         if not np.all(np.isfinite(values)):
             self.diag.error("non-finite attitude, joint state or battery: zero torque", "rejected_nonfinite")

@@ -1,7 +1,10 @@
 """toe_stiction_detector: rhex/attitude + joint_states -> rhex/toe_contact.
 
-A thin shell over rhex_flip.control.stiction: which leg pairs touch, and
-whether the rear toe sticks (selects the optimizer's contact model).
+A thin shell over rhex_flip.control.contact_state: which leg pairs touch,
+their compression and toe speeds, and whether the rear toe sticks (selects
+the optimizer's contact model): from the toe speed the kinematic chain gives
+(stiction_method kinematic, the default) or the paper's pitch-acceleration
+rise (acceleration).
 """
 import numpy as np
 import rclpy  # noqa: F401
@@ -9,21 +12,39 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from rhex_flip.control.stiction import StictionDetector
-from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, declare, declare_robot, declare_surface, main_for
+from rhex_flip.control.contact_state import METHODS, ContactConfig, ToeContactDetector
+from rhex_flip.nodes.base import Diagnostics, StartupError, declare, declare_robot, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip_msgs.msg import Attitude, ToeContact
+
+NOMINAL_DT = 0.002   # [s] the IMU period: the encoder velocity's time base when stamps are not consecutive
 
 
 class ToeStictionDetectorNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("toe_stiction_detector", **node_kwargs)
         robot = declare_robot(self)
-        surface = declare_surface(self)
-        tol = declare(self, "contact_tolerance", 0.02,
-                      "[m] a rigid-model toe this close to the ground counts as touching (leg compliance)", 0.0, 0.1)
-        self.det = StictionDetector(robot, surface, contact_tolerance=tol)
+        d = ContactConfig()
+        method = declare(self, "stiction_method", d.method,
+                         f"rear-toe stick from: {' | '.join(METHODS)} (the chain's toe speed; the paper's "
+                         "pitch-acceleration rise)")
+        if method not in METHODS:
+            raise StartupError(f"parameter 'stiction_method' = {method!r} must be one of {', '.join(METHODS)}")
+        cfg = ContactConfig(
+            method=method,
+            contact_tolerance=declare(self, "contact_tolerance", d.contact_tolerance,
+                                      "[m] a rigid-model toe this close to the ground counts as touching", 0.0, 0.1),
+            stick_sigmas=declare(self, "stick_sigmas", d.stick_sigmas,
+                                 "[-] kinematic: a toe speed within this many sigma of zero is at rest", 0.5, 10.0),
+            debounce=declare(self, "stick_debounce", d.debounce,
+                             "[samples] kinematic: consecutive samples to switch stuck <-> sliding", 1, 50),
+            arming_pitch=declare(self, "arming_pitch", d.arming_pitch,
+                                 "[rad] acceleration: armed beyond this pitch", 0.0, 1.5),
+            alpha_dd_jump=declare(self, "alpha_dd_jump", d.alpha_dd_jump,
+                                  "[rad/s^2] acceleration: pitch acceleration rise that marks the stick", 0.01, 1e4),
+        )
+        self.det = ToeContactDetector(robot, cfg)
         self.diag = Diagnostics(self, "toe stiction")
         self.pub = self.create_publisher(ToeContact, "rhex/toe_contact", 10)
         self.sync = StampSync("att", ["joints"], self.on_sample, declare_sync_timeout(self))
@@ -34,27 +55,35 @@ class ToeStictionDetectorNode(Node):
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.order = StampOrder()
         self.answer = LastAnswer()
+        self._last_ns = None
 
     def on_sample(self, msgs, exact):
         att, joints = msgs["att"], msgs["joints"]
-        values = (att.pitch, att.pitch_rate, att.pitch_acceleration)
-        if joints is None or len(joints.position) != 6 or not np.all(np.isfinite(joints.position)) \
+        v = att.velocity
+        values = (att.pitch, att.pitch_rate, att.pitch_acceleration, v.x, v.y, v.z, att.velocity_sigma)
+        if joints is None or len(joints.position) != 6 or len(joints.velocity) != 6 \
+                or not np.all(np.isfinite(joints.position)) or not np.all(np.isfinite(joints.velocity)) \
                 or not np.all(np.isfinite(values)):
             self.diag.error("attitude or joint state missing or not finite: no contact estimate", "rejected_input")
             return
-        if self.answer.repeat(stamp_ns(att.header.stamp)):
+        stamp = stamp_ns(att.header.stamp)
+        if self.answer.repeat(stamp):
             self.diag.count("repeated_samples")
             return
-        if not self.order.accept(stamp_ns(att.header.stamp)):
-            self.diag.error(f"attitude stamp {stamp_ns(att.header.stamp)} ns not after the last: dropped",
-                            "rejected_out_of_order")
+        if not self.order.accept(stamp):
+            self.diag.error(f"attitude stamp {stamp} ns not after the last: dropped", "rejected_out_of_order")
             return
-        e = self.det.update(*values, joints.position)
+        dt = NOMINAL_DT if self._last_ns is None else min(max((stamp - self._last_ns) * 1e-9, 1e-4), 0.05)
+        self._last_ns = stamp
+        e = self.det.update(att.pitch, att.pitch_rate, att.pitch_acceleration, (v.x, v.y, v.z), att.velocity_sigma,
+                            joints.position, joints.velocity, dt)
         msg = ToeContact(in_contact=[bool(c) for c in e.in_contact], rear_toe_stuck=bool(e.rear_toe_stuck),
+                         toe_speed=e.toe_speed.tolist(), toe_speed_sigma=e.toe_speed_sigma.tolist(),
+                         compression=e.compression.tolist(), method=self.det.cfg.method,
                          evidence=e.evidence, threshold=e.threshold)
         msg.header.stamp = att.header.stamp
         self.pub.publish(msg)
-        self.answer.keep(stamp_ns(msg.header.stamp), (self.pub, msg))
+        self.answer.keep(stamp, (self.pub, msg))
         self.diag.tick()
         self.diag.counters["inexact_sync"] = self.sync.inexact
 

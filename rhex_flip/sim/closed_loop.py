@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rhex_flip.control.attitude import AttitudeEstimator
+from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
 from rhex_flip.control.duty_map import DutyMapper
 from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
 from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
 from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
-from rhex_flip.control.stiction import StictionDetector
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams, SurfaceParams
@@ -60,8 +60,8 @@ def body_energy(robot: RobotParams, truth, z_rest: float) -> float:
 def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, controller: str = "model_based",
              seed: int = 1, t_max: float = 8.0, rest_time: float = 0.5, flip_config: FlipConfig = FlipConfig(),
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
-             tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN,
-             rear_tail_force_margin: float | None = None, relax_margin: bool = False,
+             tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN, spring_aware: bool = True,
+             contact_config: ContactConfig = ContactConfig(),
              sweep_config: SweepConfig | None = None, start_pose: Pose | None = None) -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log.
 
@@ -76,11 +76,12 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     if start_pose is not None:
         sim.reset(start_pose)
     dt = sim_params.control_period
-    est = AttitudeEstimator()
-    det = StictionDetector(robot, surface)
-    policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin,
-                                                 rear_tail_force_margin=rear_tail_force_margin,
-                                                 relax_margin=relax_margin) if controller == "model_based" else OpenLoopSweep(sweep_config or SweepConfig())
+    est = AttitudeEstimator(robot=robot)
+    det = ToeContactDetector(robot, contact_config)
+    if controller == "model_based":
+        policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin, spring_aware=spring_aware)
+    else:
+        policy = OpenLoopSweep(sweep_config or SweepConfig())
     machine = FlipMachine(robot, surface, policy, flip_config)
     mapper = DutyMapper(robot)
     log = TrialLog()
@@ -92,9 +93,10 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     while True:
         s = sim.sample()
         e = est.update(s.gyro, s.accel, dt, kin.pitch_from_legs(robot, s.hip_angle))
-        c = det.update(e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle)
+        c = det.update(e.pitch, e.pitch_rate, e.pitch_acceleration, e.velocity, e.velocity_sigma, s.hip_angle,
+                       s.hip_velocity, dt)
         m = Measurement(s.t, e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle, s.hip_velocity,
-                        s.battery_voltage, c.in_contact, c.rear_toe_stuck)
+                        s.battery_voltage, c.in_contact, c.rear_toe_stuck, c.compression)
         if not started and s.t >= rest_time:
             machine.start(s.t, max_thrusts)
             started = True
@@ -111,6 +113,9 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
                 tail_contact=g.tail_normal_force > 0.0, pair_contact=g.pair_contact.copy(),
                 pair_stuck=g.pair_stuck.copy(), est_contact=c.in_contact.copy(), est_stuck=c.rear_toe_stuck,
                 evidence=c.evidence, energy=body_energy(robot, g, z_rest), x=g.position[0], z=g.position[2],
+                toe_speed=c.toe_speed.copy(), toe_speed_sigma=c.toe_speed_sigma.copy(),
+                compression=c.compression.copy(), true_compression=g.leg_compression.reshape(3, 2).mean(1),
+                true_toe_speed=g.toe_slip_velocity.reshape(3, 2).mean(1),
                 hip_speed=s.hip_velocity.copy(), battery=s.battery_voltage,
                 lp_ok=(th.ok if th is not None else True),
                 predicted_acc=(th.predicted_pitch_acceleration if th is not None else math.nan),

@@ -79,7 +79,7 @@ def radial_leg_xml(robot: RobotParams, sim: SimParams, name: str) -> str:
     """
     _, m_toe = physical.leg_masses(robot)
     c = physical.leg_damping(robot, sim.leg_damping_ratio)
-    r = sim.toe_radius
+    r = robot.toe_radius
     return (f'<body name="toe_{name}">'
             f'<joint name="leg_{name}" type="slide" axis="0 0 1" stiffness="{robot.leg_stiffness!r}" '
             f'damping="{c!r}" springref="0"/>'
@@ -95,7 +95,7 @@ def _leg_xml(robot: RobotParams, sim: SimParams, name: str, hip) -> str:
     return (f'<body name="leg_{name}" pos="{_f(*hip)}">'
             f'<joint name="hip_{name}" type="hinge" axis="0 1 0" armature="{physical.hip_armature(robot)!r}"/>'
             f'<inertial pos="0 0 0" mass="{m_hip!r}" diaginertia="{_f(*[_POINT_INERTIA] * 3)}"/>'
-            f'<geom name="shank_{name}" type="capsule" size="0.006" fromto="{_f(0, 0, 0, 0, 0, -(robot.l - sim.toe_radius))}" '
+            f'<geom name="shank_{name}" type="capsule" size="0.006" fromto="{_f(0, 0, 0, 0, 0, -(robot.l - robot.toe_radius))}" '
             f'{_NONE} group="1" rgba="0.3 0.6 0.3 1"/>'
             f'{radial_leg_xml(robot, sim, name)}'
             f'</body>')

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from rhex_flip.model.kinematics import touch_angle
 from rhex_flip.model.motor import torque_from_duty
 from rhex_flip.model.params import RobotParams
 
@@ -183,33 +184,17 @@ def supply_voltage(p: RobotParams, emf: float, r_int: float, duty, hip_speed) ->
     return float((emf + r_int * np.dot(d, e) / p.r_total) / (1.0 + r_int * np.dot(d, d) / p.r_total))
 
 
-# --- Sensors ----------------------------------------------------------------
-def encoder_resolution(p: RobotParams, counts_per_motor_rev: int) -> float:
-    """Hip angle per encoder count [rad]: the encoder is on the motor, m_g rev of hip per motor rev."""
-    return 2.0 * math.pi * p.m_g / counts_per_motor_rev
-
-
 # --- Start pose ---------------------------------------------------------------
-def toe_touch_angle(p: RobotParams, toe_radius: float) -> float:
-    """Toe angle gamma [rad] at which a toe sphere just touches the ground with the body flat on it.
-
-    Upside down at rest the contact face is on the ground, so the hips are at
-    height h. A leg at gamma below the horizontal puts its sphere (centre at
-    l - r from the hip) at height h - (l - r) sin gamma; it touches when that
-    equals r.
-    """
-    return math.asin((p.h - toe_radius) / (p.l - toe_radius))
-
-
-def default_hip_angles(p: RobotParams, toe_radius: float) -> np.ndarray:
+def default_hip_angles(p: RobotParams) -> np.ndarray:
     """The start pose (6,) [rad]: all toes ahead of their hips, just touching the ground.
 
     The back flip thrusts with negative hip torque from toes ahead of the hips
     (gamma < pi/2, Sec. III); with the body lying on its back the toes reach
-    the ground at the shallow angle of toe_touch_angle. phi = 3 pi/2 - alpha -
-    gamma (CONVENTIONS) at alpha = 0, wrapped to (-pi, pi].
+    the ground at the shallow angle of kinematics.touch_angle with the hips at
+    height h. phi = 3 pi/2 - alpha - gamma (CONVENTIONS) at alpha = 0, wrapped
+    to (-pi, pi].
     """
-    phi = wrap_angle(1.5 * math.pi - toe_touch_angle(p, toe_radius))
+    phi = wrap_angle(1.5 * math.pi - float(touch_angle(p, p.h)))
     return np.full(n_legs(p), phi)
 
 

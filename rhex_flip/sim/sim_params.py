@@ -34,19 +34,11 @@ _REAL = {
     "contact_dampratio": (0.0, 10.0, True, False),
     "toe_friction_timeconst": (0.0, 1.0, True, False),
     "body_friction_timeconst": (0.0, 1.0, True, False),
-    "toe_radius": (0.0, 0.1, True, False),
     "leg_damping_ratio": (0.0, 1.0, False, True),
     "battery_voltage": (0.0, 100.0, True, False),
     "battery_resistance": (0.0, 10.0, False, False),
     "motor_inductance": (0.0, 1.0, False, False),
     "torque_error_rms": (0.0, 1.0, False, False),
-    "gyro_noise_density": (0.0, 1.0, False, False),
-    "gyro_bias_sigma": (0.0, 10.0, False, False),
-    "gyro_bias_walk": (0.0, 1.0, False, False),
-    "accel_noise_density": (0.0, 10.0, False, False),
-    "accel_bias_sigma": (0.0, 10.0, False, False),
-    "accel_bias_walk": (0.0, 10.0, False, False),
-    "battery_noise": (0.0, 10.0, False, False),
     "stuck_speed": (0.0, 1.0, True, False),
     "settle_time": (0.0, 60.0, False, False),
     "settle_speed": (0.0, 1.0, True, False),
@@ -55,7 +47,6 @@ _INT = {
     "substeps": (1, 1000),
     "solver_iterations": (1, 1000),
     "noslip_iterations": (0, 1000),
-    "encoder_counts_per_motor_rev": (1, 10_000_000),
 }
 _CHOICE = {
     "dimension": ("planar", "3d"),
@@ -82,20 +73,11 @@ class SimParams:
     contact_solimp: tuple[float, float, float]
     toe_friction_timeconst: float
     body_friction_timeconst: float
-    toe_radius: float
     leg_damping_ratio: float
     battery_voltage: float
     battery_resistance: float
     motor_inductance: float
     torque_error_rms: float
-    gyro_noise_density: float
-    gyro_bias_sigma: float
-    gyro_bias_walk: float
-    accel_noise_density: float
-    accel_bias_sigma: float
-    accel_bias_walk: float
-    encoder_counts_per_motor_rev: int
-    battery_noise: float
     stuck_speed: float
     settle_time: float
     settle_speed: float

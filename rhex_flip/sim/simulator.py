@@ -149,8 +149,8 @@ class Simulator:
         self.sim_params = sim_params
         self.plant_robot, self.plant_surface = sim_params.plant(robot, surface)
         p = self.plant_robot
-        if sim_params.toe_radius >= min(p.h, p.l):
-            raise ParameterError(f"parameter 'sim.toe_radius' = {sim_params.toe_radius} must be below robot.h = {p.h}")
+        if p.toe_radius <= 0.0:
+            raise ParameterError("parameter 'robot.toe_radius' = 0: the simulated toe is a sphere, give it a radius")
         self.model = mujoco.MjModel.from_xml_string(build_mjcf(p, self.plant_surface, sim_params))
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -167,6 +167,8 @@ class Simulator:
         self._normal_impulse = np.zeros(1 + N_HIPS)
         self._gyro_adr = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "gyro")]
         self._accel_adr = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "accel")]
+        self._imu_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "imu")
+        self._imu_motion: tuple | None = None  # (world velocity, rotation) of the IMU site at the last sample
         # sensordata indices of the toes' (v_x, v_y, w_x, w_y), (6, 4)
         adr = {q: np.array([m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"toe_{q}_{n}")]
                             for n in physical.HIP_NAMES]) for q in ("v", "w")}
@@ -176,11 +178,11 @@ class Simulator:
         streams = np.random.SeedSequence(seed).spawn(4)
         rng = [np.random.Generator(np.random.PCG64(s)) for s in streams]
         sp = sim_params
-        self._gyro = InertialAxis3(sp.gyro_noise_density, sp.gyro_bias_sigma, sp.gyro_bias_walk, rng[0])
-        self._accel = InertialAxis3(sp.accel_noise_density, sp.accel_bias_sigma, sp.accel_bias_walk, rng[1])
+        self._gyro = InertialAxis3(p.gyro_noise_density, p.gyro_bias_sigma, p.gyro_bias_walk, rng[0])
+        self._accel = InertialAxis3(p.accel_noise_density, p.accel_bias_sigma, p.accel_bias_walk, rng[1])
         self._battery_rng = rng[2]
         self._torque_rng = rng[3]
-        self._encoders = HipEncoders(physical.encoder_resolution(p, sp.encoder_counts_per_motor_rev))
+        self._encoders = HipEncoders(p.encoder_resolution)
         self.rejections = DutyRejections()
         self.torque_error = np.zeros(N_HIPS)
         self.supply_voltage = sp.battery_voltage
@@ -206,7 +208,7 @@ class Simulator:
         pose = pose or Pose()
         m, d, p, sp = self.model, self.data, self.plant_robot, self.sim_params
         mujoco.mj_resetData(m, d)
-        hips = physical.default_hip_angles(p, sp.toe_radius) if pose.hip_angles is None else pose.hip_angles
+        hips = physical.default_hip_angles(p) if pose.hip_angles is None else pose.hip_angles
         hips = np.asarray(hips, dtype=float)
         if hips.shape != (N_HIPS,) or not np.all(np.isfinite(hips)):
             raise ValueError(f"Pose.hip_angles must be 6 finite angles, got {pose.hip_angles!r}")
@@ -230,6 +232,7 @@ class Simulator:
         self._accel.reset()
         self._encoders.reset(d.qpos[self._hip_q])
         self._normal_impulse[:] = d.cfrc_ext[self._contact_bodies, 5]
+        self._imu_motion = None
         self._sense(sp.control_period)
         return self.sample()
 
@@ -333,7 +336,7 @@ class Simulator:
                             for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
         g = self._body_geom
         z_body = (d.geom_xpos[g] + corners @ d.geom_xmat[g].reshape(3, 3).T)[:, 2].min()
-        z_toes = (d.geom_xpos[self._toe_geoms, 2] - self.sim_params.toe_radius).min()
+        z_toes = (d.geom_xpos[self._toe_geoms, 2] - self.plant_robot.toe_radius).min()
         return float(min(z_body, z_toes))
 
     def _settle(self) -> None:
@@ -345,14 +348,40 @@ class Simulator:
                 break
         mujoco.mj_forward(m, d)
 
+    def _specific_force(self, dt: float) -> np.ndarray:
+        """The accelerometer's true reading: specific force at the IMU site in base_link, averaged over
+        the sample period (the range limit, robot.accel_range, applies to the noisy reading).
+
+        A MEMS accelerometer's anti-alias (or sigma-delta decimation) filter
+        averages its input over the output period; the instantaneous contact
+        force of the 0.5 ms physics step chatters, so a point sample aliases.
+        The average is exact from the site's velocity change over the period:
+        mean(a) = (v1 - v0) / dt, expressed in the mean of the two attitudes.
+        On the first sample after reset() the instantaneous reading stands in.
+        """
+        m, d = self.model, self.data
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._imu_site, vel, 0)
+        rot = d.site_xmat[self._imu_site].reshape(3, 3).copy()
+        v1 = vel[3:].copy()
+        if self._imu_motion is None:
+            f = d.sensordata[self._accel_adr:self._accel_adr + 3].copy()
+        else:
+            v0, rot0 = self._imu_motion
+            a = (v1 - v0) / dt - m.opt.gravity
+            f = 0.5 * (rot0 + rot).T @ a
+        self._imu_motion = (v1, rot)
+        return f
+
     def _sense(self, dt: float) -> None:
         """Sample the sensors at the current state (noise streams advance once per call)."""
         m, d = self.model, self.data
         mujoco.mj_forward(m, d)
         gyro = self._gyro.measure(d.sensordata[self._gyro_adr:self._gyro_adr + 3].copy(), dt)
-        accel = self._accel.measure(d.sensordata[self._accel_adr:self._accel_adr + 3].copy(), dt)
+        lim = self.plant_robot.accel_range
+        accel = np.clip(self._accel.measure(self._specific_force(dt), dt), -lim, lim)
         angle, velocity = self._encoders.measure(d.qpos[self._hip_q], dt)
-        v_meas = self.supply_voltage + self.sim_params.battery_noise * self._battery_rng.standard_normal()
+        v_meas = self.supply_voltage + self.plant_robot.battery_noise * self._battery_rng.standard_normal()
         self._sensed = (float(d.time), gyro, accel, angle, velocity, d.qfrc_actuator[self._hip_v].copy(), v_meas)
         self._sample = None
 
@@ -369,7 +398,7 @@ class Simulator:
         whose x-y part is (v_x - r w_y, v_y + r w_x).
         """
         vw = self.data.sensordata[self._toe_vel_idx]
-        r = self.sim_params.toe_radius
+        r = self.plant_robot.toe_radius
         return vw[:, 0] - r * vw[:, 3], vw[:, 1] + r * vw[:, 2]
 
     def _ground_truth(self) -> GroundTruth:

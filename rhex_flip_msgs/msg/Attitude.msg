@@ -12,3 +12,9 @@ float64 pitch_acceleration    # [rad/s^2] alpha_dd, low-pass filtered derivative
 
 bool kinematic_reset          # true on the sample where pitch was reset from leg kinematics
 geometry_msgs/Vector3 gyro_bias   # [rad/s] estimated gyro bias in base_link (REP-145 imu frame)
+
+# Body (COM) velocity in the world frame, the accelerometer integrated since the last rest
+# (zero at rest; rhex_flip.control.inertial_velocity), and its 1-sigma per axis from the IMU data sheet.
+geometry_msgs/Vector3 velocity   # [m/s]
+float64 velocity_sigma           # [m/s]
+bool at_rest                     # the IMU has been still for rest_time: bias learnt, velocity zeroed

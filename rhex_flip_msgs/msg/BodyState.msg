@@ -15,4 +15,5 @@ bool tail_contact                    # the body touches the ground
 bool[3] toe_contact                  # some toe of the pair touches the ground
 bool[3] toe_stuck                    # a touching toe of the pair has (near) zero tangential speed
 float64[3] toe_slip_velocity         # [m/s] mean forward (world x) speed of the pair's touching toes, 0 if none
+float64[3] leg_compression           # [m] mean radial compression of the pair's two legs, > 0 shorter
 float64 energy                       # [J] kinetic + potential energy of the robot (potential from the resting COM height)

@@ -18,6 +18,7 @@ uint32 ACTIVE_TAIL_NORMAL=64      # F_zc >= 0 (eq. 15): tail about to lift
 uint32 ACTIVE_TOE_REAR=128        # F_1 >= 0
 uint32 ACTIVE_TOE_MIDDLE=256      # F_2 >= 0
 uint32 ACTIVE_TOE_FRONT=512       # F_3 >= 0
+uint32 ACTIVE_TAIL_NORMAL_SPRING=1024  # F_zc >= 0 with the legs' measured spring forces (dynamics.spring_loaded)
 
 std_msgs/Header header      # stamp: the stamp of the state sample the command answers
 

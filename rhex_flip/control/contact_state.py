@@ -1,0 +1,170 @@
+"""Toe contact state from the robot's own kinematics: which toes touch, how far each leg is
+compressed, how fast each touching toe slides, and whether the rear toe sticks.
+
+The paper detects the rear-toe stick from a hand-tuned rise of pitch
+acceleration and names body velocity estimates as the way to remove that
+tuning (Sec. V-C). This is that estimator. Each touching toe is a closed
+chain COM - body - hip - leg - round toe on the ground (docs/CONVENTIONS.md,
+"Contact state from kinematics"):
+
+- the hip moves with the body: (y_hip, z_hip)' = v_b + alpha_dot d_i (-sin a, cos a);
+- the toe's centre is l_c = L - r from the hip along u = (cos g, -sin g), and
+  stays r above the ground, so l_c = (z_hip - r) / sin g and the leg's
+  compression is delta = l - L;
+- eliminating the compression rate with that constraint, the contact
+  point's velocity along the ground (the toe rolls with its leg) is
+      v_toe = y_hip' + cot(g) z_hip' - (l_c / sin g + r) g',   g' = -alpha' - phi'.
+
+v_b is the accelerometer integrated from rest (InertialVelocity), the hip
+height that of the tail corner on the ground. The speed's 1-sigma follows
+from the sensors: the velocity's sigma, the gyro's white noise and the
+encoders' quantisation. The rear toe is stuck while its speed stays within
+stick_sigmas of zero for debounce samples, and slides again once it leaves
+that band for as long: no per-surface threshold.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rhex_flip.model import kinematics as kin
+from rhex_flip.model.params import RobotParams
+
+from .stiction import AccelerationConfig, AccelerationStiction
+
+LEGS = 3
+MIN_SIN = 0.05   # sin g below this: the leg lies along the ground, the chain says nothing of the toe
+
+
+@dataclass
+class ToeContactEstimate:
+    """One sample's contact state (pairs rear, middle, front)."""
+
+    in_contact: np.ndarray      # (3,) bool: the pair reaches the ground and its rigid toe is within tolerance
+    rear_toe_stuck: bool
+    toe_speed: np.ndarray       # (3,) [m/s] contact point along the ground, + forward (nan: not touching)
+    toe_speed_sigma: np.ndarray  # (3,) [m/s] its 1-sigma (nan: not touching)
+    compression: np.ndarray     # (3,) [m] radial leg compression, > 0 shorter (nan: not touching)
+    evidence: float = 0.0       # method-specific: |rear toe speed| / sigma (kinematic), alpha_dd rise (acceleration)
+    threshold: float = 0.0      # what evidence is compared with
+    armed: bool = False
+
+
+METHODS = ("kinematic", "acceleration")
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    """Contact and stiction detection: statistical (kinematic) or the paper's (acceleration), not per surface."""
+
+    method: str = "kinematic"         # "kinematic" (toe speed from the chain) or "acceleration" (paper Sec. V-C)
+    contact_tolerance: float = 0.02   # [m] a rigid toe this close to the ground counts as touching
+    stick_sigmas: float = 3.0         # [-] kinematic: |toe speed| within this many sigma of zero is at rest
+    debounce: int = 5                 # [samples] kinematic: consecutive samples to switch stuck <-> sliding:
+    #   a stick counts once it has lasted 10 ms, five control periods: the stuck-toe model's torques act
+    #   a period later and a shorter stop is over before they can use it (measured: docs/MEASUREMENTS.md)
+    arming_pitch: float = 0.35        # [rad] acceleration: armed beyond this pitch (front, middle legs off)
+    alpha_dd_jump: float = 5.0        # [rad/s^2] acceleration: pitch acceleration rise that marks the stick
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"stiction method {self.method!r} must be one of {', '.join(METHODS)}")
+
+
+def chain(robot: RobotParams, pitch: float, pitch_rate: float, velocity, velocity_sigma: float,
+          hip_angle6, hip_speed6, dt: float, gyro_sigma: float):
+    """(compression, toe speed, its sigma), each (3,), of every leg pair with the tail corner down.
+
+    hip_speed6: the hip speeds at the sample's time (ToeContactDetector.update: an encoder's count
+    difference is the mean over the last period, half a period old).
+    """
+    a, ad = pitch, pitch_rate
+    phi, phid = kin.pair_angles(hip_angle6), np.asarray(hip_speed6, dtype=float).reshape(3, 2).mean(1)
+    g = kin.toe_angles(a, phi)
+    gd = -ad - phid
+    d_i = np.asarray(robot.leg_offsets)
+    _, z_b = kin.com_from_tail(robot, a)
+    r = robot.toe_radius
+    sg = np.sin(g)
+    ok = sg > MIN_SIN
+    sg = np.where(ok, sg, np.nan)
+    l_c = (z_b + d_i * math.sin(a) - r) / sg
+    compression = robot.l - r - l_c
+    vy = velocity[0] - d_i * math.sin(a) * ad
+    vz = velocity[2] + d_i * math.cos(a) * ad
+    lever = l_c / sg + r
+    speed = vy + np.cos(g) / sg * vz - lever * gd
+    # encoder velocity: a difference of two quantised angles, each uniform over one count, extrapolated by
+    # half a period (1.5 v_k - 0.5 v_k-1: sqrt(2.5) of one difference's sigma); pairs average two
+    phid_sigma = robot.encoder_resolution / (math.sqrt(6.0) * dt) * math.sqrt(2.5 / robot.motors_per_pair)
+    rate_sigma = math.hypot(gyro_sigma, phid_sigma)
+    sigma = np.sqrt(velocity_sigma ** 2 * (1.0 + (np.cos(g) / sg) ** 2) + ((lever + np.abs(d_i)) * rate_sigma) ** 2)
+    return compression, speed, sigma
+
+
+class ToeContactDetector:
+    """Which pairs touch, their compression and toe speeds, and the rear toe's stick; once per sample."""
+
+    def __init__(self, robot: RobotParams, config: ContactConfig = ContactConfig()):
+        self.robot, self.cfg = robot, config
+        self.acceleration = AccelerationStiction(AccelerationConfig(config.arming_pitch, config.alpha_dd_jump))
+        self.stuck = False
+        self._run = 0   # kinematic: consecutive samples contradicting the present state
+        self._last_speed = None
+
+    def reset(self) -> None:
+        self.stuck, self._run, self._last_speed = False, 0, None
+        self.acceleration.reset()
+
+    def contacts(self, pitch: float, hip_angle6) -> np.ndarray:
+        """Leg pairs that touch the ground with the tail corner on it (eq. 2 + toe height)."""
+        gamma = kin.toe_angles(pitch, kin.pair_angles(hip_angle6))
+        _, z_b = kin.com_from_tail(self.robot, pitch)
+        return kin.legs_in_contact(self.robot, pitch, z_b, gamma, tol=self.cfg.contact_tolerance)
+
+    def update(self, pitch: float, pitch_rate: float, pitch_acceleration: float, velocity, velocity_sigma: float,
+               hip_angle6, hip_speed6, dt: float) -> ToeContactEstimate:
+        """One sample: attitude (alpha, alpha_dot, alpha_dd), body velocity from rest (world, m/s) and its
+        sigma, encoders (hip order), the sample period.
+
+        The hips' heights are those of the tail corner on the ground: the thrust keeps it there, and
+        when the tail does rise the compression then reads high, so the spring-loaded tail constraint
+        pushes less (the COM's rise integrated from the accelerometer, the other way, reads the
+        tail up by its drift and lets the springs lift it: measured, docs/MEASUREMENTS.md).
+        """
+        p, cfg = self.robot, self.cfg
+        speed6 = np.asarray(hip_speed6, dtype=float)
+        last, self._last_speed = self._last_speed, speed6
+        if last is not None:   # the encoders' mean over the last period, moved to the sample's time
+            speed6 = speed6 + 0.5 * (speed6 - last)
+        contact = self.contacts(pitch, hip_angle6)
+        gyro_sigma = p.gyro_noise_density / math.sqrt(2.0 * dt)
+        compression, speed, sigma = chain(p, pitch, pitch_rate, velocity, velocity_sigma, hip_angle6, speed6,
+                                          dt, gyro_sigma)
+        known = contact & np.isfinite(speed)
+        if cfg.method == "acceleration":
+            stuck, evidence, armed = self.acceleration.update(pitch, pitch_rate, pitch_acceleration, contact)
+            self.stuck, threshold = stuck, cfg.alpha_dd_jump
+        else:
+            evidence, armed = self._kinematic(known[0], speed[0], sigma[0])
+            threshold = cfg.stick_sigmas
+        nan = np.full(LEGS, np.nan)
+        return ToeContactEstimate(contact, self.stuck, np.where(known, speed, nan), np.where(known, sigma, nan),
+                                  np.where(known, compression, nan), float(evidence), threshold, armed)
+
+    def _kinematic(self, known: bool, speed: float, sigma: float) -> tuple[float, bool]:
+        """Debounced: stuck once the rear toe's speed stayed within stick_sigmas of zero, sliding once outside."""
+        if not known:
+            self.stuck, self._run = False, 0
+            return 0.0, False
+        evidence = abs(speed) / sigma
+        at_rest = evidence <= self.cfg.stick_sigmas
+        if at_rest != self.stuck:
+            self._run += 1
+            if self._run >= self.cfg.debounce:
+                self.stuck, self._run = at_rest, 0
+        else:
+            self._run = 0
+        return evidence, True

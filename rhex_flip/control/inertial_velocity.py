@@ -1,0 +1,75 @@
+"""Body velocity from the accelerometer, integrated from the last rest (no GPS, no vision).
+
+RHex measures no body velocity (paper Sec. V-C). Over a flip's short thrust
+(~0.5 s) the accelerometer, integrated from rest, gives it to a few cm/s:
+v(t) = integral (R(q) f - g_rest) dt, with f the specific force in base_link
+and g_rest the world-frame specific force measured while at rest, so that a
+constant bias seen at rest (tilt alignment, scale) cancels. The velocity is
+held at zero while the robot rests (a zero-velocity update).
+
+The 1-sigma error per world axis grows with the time since rest from the
+sensor's data-sheet figures (robot.yaml): white noise n_a sqrt(t/2), the bias
+walk w t^1.5 / sqrt(3), the body-frame bias b rotated away from its rest
+attitude (b |delta theta| integrated), and the attitude error the gyro
+accumulates (g sigma_theta integrated, sigma_theta = n_g sqrt(t/2) + w_g t).
+Bias-like terms add linearly (they are correlated over the thrust), white
+noise in quadrature.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rhex_flip.model.dynamics import GRAVITY
+from rhex_flip.model.params import RobotParams
+
+from . import quaternion as quat
+
+REST_FILTER_TIME = 0.1   # [s] time constant of the at-rest mean of the specific force
+
+
+class InertialVelocity:
+    """Call update() once per IMU sample; velocity is the COM's, world frame (REP-103) [m/s]."""
+
+    def __init__(self, robot: RobotParams):
+        self.robot = robot
+        self.g_rest = np.array([0.0, 0.0, GRAVITY])
+        self.velocity = np.zeros(3)
+        self.sigma = 0.0           # [m/s] 1-sigma per world axis
+        self.moving_for = 0.0      # [s] since the last rest
+        self._q_rest = None
+        self._bias_like = 0.0      # [m/s] linear sum of the bias-like error terms
+        self._attitude_sigma = 0.0  # [rad]
+
+    def reset(self) -> None:
+        """Forget the velocity (e.g. after a time jump): zero until the next rest refreshes it."""
+        self.velocity[:] = 0.0
+        self.moving_for, self._bias_like, self._attitude_sigma = 0.0, 0.0, 0.0
+
+    def update(self, q, specific_force, dt: float, at_rest: bool) -> tuple[np.ndarray, float]:
+        """One sample: attitude q (base_link -> world), specific force [m/s^2] in base_link."""
+        f_world = quat.rotate(q, specific_force)
+        if at_rest:
+            k = dt / (REST_FILTER_TIME + dt)
+            self.g_rest += k * (f_world - self.g_rest)
+            self._q_rest = np.asarray(q, dtype=float).copy()
+            self.reset()
+            self.sigma = 0.0
+            return self.velocity.copy(), self.sigma
+        p = self.robot
+        self.velocity += (f_world - self.g_rest) * dt
+        self.moving_for += dt
+        t = self.moving_for
+        turned = _angle_between(self._q_rest, q) if self._q_rest is not None else 0.0
+        self._attitude_sigma = p.gyro_noise_density * math.sqrt(t / 2.0) + p.gyro_bias_walk * t
+        self._bias_like += (p.accel_bias_sigma * turned + GRAVITY * self._attitude_sigma) * dt
+        drift = p.accel_bias_walk * t ** 1.5 / math.sqrt(3.0)
+        self.sigma = math.hypot(p.accel_noise_density * math.sqrt(t / 2.0), self._bias_like + drift)
+        return self.velocity.copy(), self.sigma
+
+
+def _angle_between(q0, q1) -> float:
+    """Rotation angle [rad] from attitude q0 to q1."""
+    c = abs(float(np.dot(q0, q1)))
+    return 2.0 * math.acos(min(c, 1.0))

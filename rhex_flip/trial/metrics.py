@@ -1,0 +1,103 @@
+"""Measured figures of one flip attempt, from per-sample arrays (a bag's topics or a closed-loop log).
+
+Everything here is ground truth the simulator knows and the robot does not:
+the tail corner's height, when the rear toe truly sticks, the energy. The
+controller's own view (its phase, its contact model) says when it acted.
+Phases are rhex_flip_msgs/FlipState values.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rhex_flip.model.params import RobotParams
+
+THRUST_PHASES = (4, 5, 10)    # THRUST_I, THRUST_II, FALLBACK
+FLIPPED, ABORTED, IDLE = 11, 12, 0
+STICK_RUN = 3                 # [samples] a true stick must last this long (the sim's stuck flag flickers)
+
+
+def tail_height(robot: RobotParams, pitch, com_z) -> np.ndarray:
+    """Height of the tail corner (-d, -h) above the ground [m], per sample."""
+    pitch, com_z = np.asarray(pitch, dtype=float), np.asarray(com_z, dtype=float)
+    return com_z - robot.d * np.sin(pitch) - robot.h * np.cos(pitch)
+
+
+def tail_lift_max(robot: RobotParams, phase, pitch, com_z) -> float | None:
+    """Largest tail-corner height during the thrust phases [m] (None: no thrust)."""
+    thrusting = np.isin(np.asarray(phase), THRUST_PHASES)
+    if not thrusting.any():
+        return None
+    return float(tail_height(robot, pitch, com_z)[thrusting].max())
+
+
+def max_pitch_until_flip(phase, pitch) -> float | None:
+    """The largest true pitch from the attempt's start up to FLIPPED (the whole attempt if never) [rad]."""
+    phase, pitch = np.asarray(phase), np.asarray(pitch, dtype=float)
+    started = np.flatnonzero(phase != IDLE)
+    if started.size == 0:
+        return None
+    flipped = np.flatnonzero(phase == FLIPPED)
+    end = flipped[0] + 1 if flipped.size else len(phase)
+    return float(pitch[started[0]:end].max())
+
+
+def _first_run(mask: np.ndarray, start: int, length: int) -> int | None:
+    """Index of the first run of `length` True samples at or after `start`."""
+    run = 0
+    for i in range(start, len(mask)):
+        run = run + 1 if mask[i] else 0
+        if run >= length:
+            return i - length + 1
+    return None
+
+
+def stick_delay(t, phase, thrusts, middle_contact, rear_stuck, stuck_model) -> float | None:
+    """The switch to the stuck-toe model minus the true rear-toe stick, in the first thrust [s].
+
+    After the middle legs leave the ground the rear toes slide forward, then
+    stick (paper Sec. V-C). From the middle legs' (true) lift-off on: the true
+    stick is the first run of STICK_RUN samples with the rear toe stuck after
+    it first slid; the switch, the first sample with the stuck-toe model after
+    the controller first used the sliding one. Negative: the switch came early.
+    None when either never happened in the first thrust.
+    """
+    t = np.asarray(t, dtype=float)
+    first = np.isin(np.asarray(phase), THRUST_PHASES) & (np.asarray(thrusts) == 1)
+    after = np.flatnonzero(first & ~np.asarray(middle_contact, dtype=bool))
+    if after.size == 0:
+        return None
+    lift = int(after[0])
+    stuck, model = np.asarray(rear_stuck, dtype=bool), np.asarray(stuck_model, dtype=bool)
+    true_slide = np.flatnonzero(first & ~stuck & (np.arange(len(t)) >= lift))
+    est_slide = np.flatnonzero(first & ~model & (np.arange(len(t)) >= lift))
+    if true_slide.size == 0 or est_slide.size == 0:
+        return None
+    true = _first_run(first & stuck, int(true_slide[0]), STICK_RUN)
+    switch = np.flatnonzero(first & model & (np.arange(len(t)) >= est_slide[0]))
+    if true is None or switch.size == 0:
+        return None
+    return float(t[switch[0]] - t[true])
+
+
+def thrust_summaries(phase, thrusts, pitch, energy) -> list[dict]:
+    """Per thrust (1, 2, ...): its apex (largest true pitch until the next thrust or the end) [rad] and
+    the peak body energy meanwhile [J]."""
+    phase, thrusts = np.asarray(phase), np.asarray(thrusts)
+    pitch, energy = np.asarray(pitch, dtype=float), np.asarray(energy, dtype=float)
+    out = []
+    flipped = np.flatnonzero(phase == FLIPPED)
+    end = flipped[0] + 1 if flipped.size else len(phase)
+    for k in range(1, int(thrusts.max(initial=0)) + 1):
+        idx = np.flatnonzero(thrusts[:end] == k)
+        if idx.size == 0:
+            continue
+        sl = slice(idx[0], idx[-1] + 1)
+        out.append({"thrust": k, "apex": float(pitch[sl].max()), "peak_energy": float(energy[sl].max())})
+    return out
+
+
+def finite_or_none(x) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
