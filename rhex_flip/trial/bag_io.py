@@ -18,7 +18,7 @@ import functools
 import re
 import struct
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,18 +35,23 @@ from rosbags.typesys.store import Typestore
 MSG_PACKAGE = "rhex_flip_msgs"
 _SEPARATOR = "=" * 80
 
-# What the report reads of each topic, by name inside the robot namespace.
+# What the report and the animation read of each topic, by name inside the robot namespace.
+# A field a message does not have (an older or newer message definition) is left out.
 FIELDS = {
     "rhex/attitude": ("pitch", "pitch_rate", "pitch_acceleration"),
     "rhex/flip_state": ("phase", "thrust_count", "max_pitch", "controller"),
     "rhex/hip_torque": ("pair_torque", "motor_torque", "predicted_tail_normal_force",
                         "predicted_pitch_acceleration", "fallback"),
     "rhex/toe_contact": ("in_contact", "rear_toe_stuck"),
-    "rhex/ground_truth": ("pitch", "pitch_rate", "tail_normal_force", "tail_contact", "toe_contact", "energy"),
+    "rhex/ground_truth": ("pitch", "pitch_rate", "position", "tail_normal_force", "tail_contact", "toe_contact",
+                          "toe_stuck", "energy"),
     "motor/duty": ("duty",),
     "joint_states": ("name", "position", "velocity", "effort"),
     "battery": ("voltage",),
 }
+# JointState names of the six hips (a name containing one of these), CONVENTIONS order; the leg pairs.
+HIPS = ("rear_left", "rear_right", "middle_left", "middle_right", "front_left", "front_right")
+PAIRS = ("rear", "middle", "front")
 
 
 def _action_feedback_definitions(share: Path) -> dict[str, str]:
@@ -117,8 +122,9 @@ class Trial:
     duration [s]: from the first to the last message of the bag.
 
     series[key]["t"] is the receive (log) time [s] since start_ns; the other
-    entries are FIELDS[key], one row per message (array fields give 2-D arrays).
-    A key is missing when its topic is absent or empty.
+    entries are FIELDS[key], one row per message (array fields give 2-D arrays,
+    nested messages such as a Point their fields). A key is missing when its
+    topic is absent or empty, a field when the topic's messages lack it.
     """
     path: Path
     start_ns: int
@@ -143,6 +149,20 @@ def topic_for(key: str, names, namespace: str | None = None) -> str | None:
     if len(found) > 1:
         raise ValueError(f"several topics serve '{key}': {sorted(found)}; give the robot namespace")
     return found[0] if found else None
+
+
+def hip_order(names) -> list[int]:
+    """Indices of HIPS in a JointState's names (a name containing the hip's); identity if not all found."""
+    names = [str(n) for n in names]
+    found = [next((i for i, n in enumerate(names) if hip in n), None) for hip in HIPS]
+    return list(range(6)) if None in found else found
+
+
+def _plain(value):
+    """A field's value as numpy takes it: a nested message (Point, Vector3) as the tuple of its fields."""
+    if is_dataclass(value) and not isinstance(value, type):
+        return tuple(getattr(value, f.name) for f in fields(value) if not f.name.startswith("__"))
+    return value
 
 
 def _stack(values: list) -> np.ndarray:
@@ -172,7 +192,8 @@ def load_trial(bag: str | Path, namespace: str | None = None) -> Trial:
             store = reader.typestore if conn.msgtype in reader.typestore.types else suite
             msg = store.deserialize_cdr(raw, conn.msgtype)
             for field in FIELDS[key]:
-                values[key][field].append(getattr(msg, field))
+                if hasattr(msg, field):
+                    values[key][field].append(_plain(getattr(msg, field)))
         types = {name: info.msgtype for name, info in reader.topics.items()}
     # reader.messages() yields in log-time order: each list is sorted.
     stamps = {name: np.asarray(times[name], dtype=np.int64) for name in names}
@@ -181,7 +202,8 @@ def load_trial(bag: str | Path, namespace: str | None = None) -> Trial:
     duration = max((float(t[-1]) for t in secs.values() if len(t)), default=0.0)
     topics = {name: TopicStats(types[name], len(t), float(t[0]) if len(t) else np.nan,
                                float(t[-1]) if len(t) else np.nan) for name, t in secs.items()}
-    series = {key: {"t": secs[topic], **{f: _stack(v) for f, v in values[key].items()}}
+    # a field that only some of a topic's messages had (two definitions in one bag) is left out
+    series = {key: {"t": secs[topic], **{f: _stack(v) for f, v in values[key].items() if len(v) == len(secs[topic])}}
               for topic, key in keys.items() if len(secs[topic])}
     return Trial(bag, start, duration, topics, series)
 

@@ -51,8 +51,7 @@ from rhex_flip.model import dynamics as dyn
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import ParameterError, RobotParams, SurfaceParams, load_robot, load_surface
 from rhex_flip.model.validate import ModelInputError
-from rhex_flip.trial.bag_io import suite_typestore, topic_for
-from rhex_flip.trial.report import hip_order
+from rhex_flip.trial.bag_io import hip_order, suite_typestore, topic_for
 
 # FlipState phases whose torques come from a thrust policy.
 THRUST_PHASES = {FlipState.THRUST_I: "THRUST_I", FlipState.THRUST_II: "THRUST_II", FlipState.FALLBACK: "FALLBACK"}
@@ -74,7 +73,7 @@ class Samples:
     t: np.ndarray            # (n,)
     pitch: np.ndarray        # (n,) alpha [rad]
     pitch_rate: np.ndarray   # (n,) alpha_dot [rad/s], the measurement the prediction is compared with
-    hip_angle: np.ndarray    # (n, 6) phi in report.HIPS order [rad]
+    hip_angle: np.ndarray    # (n, 6) phi in bag_io.HIPS order [rad]
     hip_speed: np.ndarray    # (n, 6) phi_dot [rad/s] (encoders: mean over the sample period before t)
     hip_effort: np.ndarray   # (n, 6) measured hip torque on the leg [N m] (nan where not logged)
     pair_torque: np.ndarray  # (n, 3) [N m], nan where no command matched

@@ -31,32 +31,10 @@ from rhex_flip_msgs.msg import FlipState  # noqa: E402
 
 from rhex_flip.model.motor import pair_torque_limits  # noqa: E402
 from rhex_flip.model.params import ParameterError, RobotParams, load_robot  # noqa: E402
-from rhex_flip.trial.bag_io import Trial, is_cut_short, load_trial, recover_bag  # noqa: E402
+from rhex_flip.trial.bag_io import HIPS, PAIRS, Trial, hip_order, is_cut_short, load_trial, recover_bag  # noqa: E402
+from rhex_flip.trial.phases import PHASE_NAMES, THRUST_COLORS, flip_start, phase_runs, shade_thrusts  # noqa: E402
 
-PHASE_NAMES = {getattr(FlipState, n): n for n in dir(FlipState) if n.isupper() and n != "SLOT_TYPES"}
-THRUST_COLORS = {FlipState.THRUST_I: "tab:orange", FlipState.THRUST_II: "gold", FlipState.FALLBACK: "tab:purple"}
-PAIRS = ("rear", "middle", "front")
-HIPS = ("rear_left", "rear_right", "middle_left", "middle_right", "front_left", "front_right")
 FIGURES = ("pitch.png", "hip_torque.png", "duty.png", "tail_force.png")
-
-
-def phase_runs(trial: Trial) -> list[tuple[float, float, int]]:
-    """(start, end, phase) of each run of one FlipState phase [s since the bag start].
-
-    A run lasts until the next phase's first message; the last one until the bag's end.
-    """
-    flip = trial.get("rhex/flip_state")
-    if flip is None:
-        return []
-    t, phase = flip["t"], flip["phase"].astype(int)
-    first = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]])
-    ends = np.r_[t[first[1:]], max(trial.duration, t[-1])]
-    return [(float(t[i]), float(e), int(phase[i])) for i, e in zip(first, ends)]
-
-
-def flip_start(runs) -> float | None:
-    """Time of the first phase after IDLE (the goal's acceptance), None if the flip never started."""
-    return next((s for s, _, p in runs if p != FlipState.IDLE), None)
 
 
 def tail_lifted(trial: Trial, runs) -> bool | None:
@@ -114,13 +92,6 @@ def summarize(trial: Trial) -> dict:
     }
 
 
-def hip_order(names) -> list[int]:
-    """Indices of HIPS in a JointState's names (a name containing the hip's); identity if not all found."""
-    names = [str(n) for n in names]
-    found = [next((i for i, n in enumerate(names) if hip in n), None) for hip in HIPS]
-    return list(range(6)) if None in found else found
-
-
 def pair_limits(trial: Trial, robot: RobotParams):
     """(t, lower, upper, label): eq. (14) pair-torque limits at the joint_states hip speeds, or None.
 
@@ -145,9 +116,7 @@ def _figure(rows: int, title: str, runs, origin: float):
     fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(8.5, 1.2 + 2.3 * rows), squeeze=False)
     axes = axes[:, 0]
     for ax in axes:
-        for start, end, phase in runs:
-            if phase in THRUST_COLORS:
-                ax.axvspan(start - origin, end - origin, color=THRUST_COLORS[phase], alpha=0.18, lw=0)
+        shade_thrusts(ax, runs, origin)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time since flip start [s]")
     fig.suptitle(title)
