@@ -3,7 +3,8 @@
 Brings up rhex_sim and the four controller nodes (separate processes by
 default, --single-process in this one), records every topic of the suite to
 a rosbag2 bag (MCAP), sends the SelfRight goal, shows the phases as they
-come, writes the report figures into the bag's folder and prints a summary.
+come, writes the report figures and the animation into the bag's folder and
+prints a summary.
 Exit 0 when the trial ran, whatever its outcome; 2 when it could not run.
 Ctrl-C stops early and still leaves a valid bag.
 """
@@ -33,7 +34,8 @@ def parse_args(argv):
                    help="fail-safe study (separate processes): SIGKILL a controller node when the flip first "
                         "reaches PHASE (e.g. thrust_optimizer@THRUST_I) and, with +SECONDS, restart it that "
                         "much sim time later")
-    p.add_argument("--no-report", action="store_true", help="skip the figures")
+    p.add_argument("--no-report", action="store_true", help="skip the figures and the animation")
+    p.add_argument("--no-animation", action="store_true", help="skip the animation (animation.gif)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object, the last line")
     return p.parse_args(argv)
 
@@ -74,15 +76,17 @@ def main(argv=None) -> int:
     out = s.as_dict()
     if not args.no_report:
         try:
-            rep = write_report(s.bag)
+            rep = write_report(s.bag, animate=not args.no_animation)
             out["figures"] = rep.get("figures", [])
+            out["animation"] = rep.get("animation", {}).get("gif")
         except Exception as exc:  # the trial ran; a report failure must not hide its outcome
             print(f"flip_trial: report failed: {exc}", file=sys.stderr)
     verdict = "FLIPPED" if s.success else "did not flip"
     print(f"{verdict}: {s.thrusts} thrust(s), max pitch {s.max_pitch:.3f} rad, "
           f"flip time {s.flip_time if s.flip_time is None else round(s.flip_time, 3)} s, "
           f"tail lifted during a thrust: {s.tail_lifted}, {s.message}")
-    print(f"bag: {s.bag}" + (f"  figures: {s.bag}/*.png" if out.get("figures") else ""))
+    print(f"bag: {s.bag}" + (f"  figures: {s.bag}/*.png" if out.get("figures") else "")
+          + (f"  animation: {out['animation']}" if out.get("animation") else ""))
     if args.json:
         print(json.dumps(out))
     return 0

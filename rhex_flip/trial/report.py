@@ -8,6 +8,8 @@ PNGs in the bag's folder, like the paper's Figs. 9-13:
   tail_force.png  tail normal force F_zc: ground truth in simulation, and the model's prediction
 Thrust phases (FlipState THRUST_I, THRUST_II, FALLBACK) are shaded in every figure;
 time runs from the flip's start (the first FlipState phase after IDLE).
+With --animation also animation.gif (and .mp4 where ffmpeg is installed), the
+flip in the sagittal plane as the robot measured it (trial/animation.py).
 
 summary.json: success (FLIPPED reached), thrusts, max pitch, flip time, whether
 the tail lifted during a thrust (ground truth only, else null), the phases,
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -31,6 +34,7 @@ from rhex_flip_msgs.msg import FlipState  # noqa: E402
 
 from rhex_flip.model.motor import pair_torque_limits  # noqa: E402
 from rhex_flip.model.params import ParameterError, RobotParams, load_robot  # noqa: E402
+from rhex_flip.trial import animation  # noqa: E402
 from rhex_flip.trial.bag_io import HIPS, PAIRS, Trial, hip_order, is_cut_short, load_trial, recover_bag  # noqa: E402
 from rhex_flip.trial.phases import PHASE_NAMES, THRUST_COLORS, flip_start, phase_runs, shade_thrusts  # noqa: E402
 
@@ -203,8 +207,13 @@ def plot_tail_force(trial: Trial, runs, origin: float, path: Path):
     _finish(fig, (ax,), runs, path)
 
 
-def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: str | None = None) -> dict:
-    """Write FIGURES and summary.json for a bag (into its folder by default); returns the summary."""
+def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: str | None = None,
+                 animate: bool = False, slow: float = 1.0) -> dict:
+    """Write FIGURES and summary.json for a bag (into its folder by default); returns the summary.
+
+    animate: also the animation (animation.GIF, and MP4 where ffmpeg is), `slow` times slower
+    than real time. What it wrote, or why it did not, is in summary["animation"].
+    """
     bag = Path(bag)
     if is_cut_short(bag):
         fixed = bag.with_name(bag.name + "_recovered")
@@ -227,8 +236,24 @@ def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: 
     plot_duty(trial, runs, origin, out / FIGURES[2])
     plot_tail_force(trial, runs, origin, out / FIGURES[3])
     summary["figures"] = [str(out / f) for f in FIGURES]
+    if animate:
+        try:
+            if robot is None:
+                raise animation.AnimationError("config/robot.yaml did not load: no geometry to draw")
+            summary["animation"] = animation.write_animation(trial, robot, out, slow=slow)
+        except animation.AnimationError as exc:
+            summary["animation"] = {"skipped": str(exc)}
+    if "skipped" in summary.get("animation", {}):
+        print(f"[flip_report] {summary['animation']['skipped']}", file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number")
+    return value
 
 
 def main(argv=None) -> int:
@@ -236,13 +261,20 @@ def main(argv=None) -> int:
     parser.add_argument("bag", help="rosbag2 folder (MCAP or sqlite3)")
     parser.add_argument("--out", help="folder for the figures and summary.json (default: the bag's)")
     parser.add_argument("--namespace", help="robot namespace, when the bag holds several robots")
+    parser.add_argument("--animation", action="store_true",
+                        help=f"also {animation.GIF} (and {animation.MP4} where ffmpeg is installed): the sagittal view")
+    parser.add_argument("--slow", type=_positive, default=1.0, metavar="N",
+                        help="play the animation N times slower than real time (default 1)")
     args = parser.parse_args(argv)
     if not Path(args.bag).is_dir():
         print(f"flip_report: {args.bag} is not a bag folder", file=sys.stderr)
         return 2
-    s = write_report(args.bag, args.out, args.namespace)
+    s = write_report(args.bag, args.out, args.namespace, animate=args.animation, slow=args.slow)
     print(f"success={s['success']} thrusts={s['thrusts']} max_pitch={s['max_pitch']} "
           f"flip_time={s['flip_time']} tail_lifted={s['tail_lifted']} -> {Path(s['figures'][0]).parent}")
+    made = s.get("animation", {})
+    if "gif" in made:
+        print(f"animation: {made['gif']} ({made['frames']} frames, {made['gif_bytes'] / 1e6:.2f} MB)")
     return 0
 
 
