@@ -1,10 +1,11 @@
-"""The trial animation (flip_report --animation, on by default in flip_trial), on a lockstep
-trial's bag, with and without its ground truth."""
+"""The trial animation (flip_report --animation, on by default in flip_trial) and the MuJoCo replay
+(--render mujoco), on a lockstep trial's bag, with and without its ground truth."""
 import json
 import math
 import subprocess
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from ament_index_python.packages import get_package_prefix
@@ -13,8 +14,10 @@ from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from rhex_flip.model import kinematics as kin
-from rhex_flip.model.params import load_robot
-from rhex_flip.trial import animation, frames, report
+from rhex_flip.model.params import load_robot, load_surface
+from rhex_flip.sim.mjcf import build_mjcf
+from rhex_flip.sim.sim_params import load_sim_params
+from rhex_flip.trial import animation, frames, render3d, report
 from rhex_flip.trial.bag_io import load_trial, suite_typestore
 
 MAX_GIF_BYTES = 3_000_000
@@ -156,3 +159,50 @@ def test_bag_without_pitch_is_refused_clearly(trial_bag, tmp_path):
     summary = report.write_report(bag, tmp_path / "report", animate=True)
     assert "no rhex/attitude pitch" in summary["animation"]["skipped"]
     assert not (tmp_path / "report" / animation.GIF).exists()
+
+
+def test_render_model_is_the_simulators_with_only_visuals_added():
+    robot, surface, sim = load_robot(), load_surface("linoleum"), load_sim_params()
+    physics_xml = build_mjcf(robot, surface, sim)
+    assert "<light" not in physics_xml and "material" not in physics_xml
+    physics = mujoco.MjModel.from_xml_string(physics_xml)
+    render = mujoco.MjModel.from_xml_string(render3d.render_mjcf(robot, surface, sim))
+    assert render.nlight == 1 and render.nmat == 2 and render.ntex == 2
+    for field in ("body_mass", "body_inertia", "body_pos", "jnt_type", "dof_armature", "jnt_stiffness",
+                  "actuator_gainprm", "actuator_biasprm", "pair_friction", "pair_solref", "geom_type"):
+        assert np.array_equal(getattr(physics, field), getattr(render, field)), field
+    assert physics.opt.timestep == render.opt.timestep and physics.nq == render.nq
+
+
+def test_render_without_a_gl_backend_says_so_and_the_animation_is_still_made(trial_bag, tmp_path, monkeypatch,
+                                                                             capsys):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(render3d, "BACKENDS", ("no_such_gl",))
+    out = tmp_path / "report"
+    assert report.main([str(trial_bag), "--out", str(out), "--render", "mujoco"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    why = summary["render"]["skipped"]
+    assert "no OpenGL backend" in why and "MUJOCO_GL=no_such_gl" in why and "libosmesa6" in why
+    assert why in capsys.readouterr().err
+    assert not (out / render3d.GIF).exists()
+    check_animation(out / animation.GIF, load_trial(trial_bag).duration)
+
+
+def test_render_of_a_bag_without_ground_truth_is_skipped_clearly(trial_bag, tmp_path):
+    trial = load_trial(copy_bag(trial_bag, tmp_path / "robot", drop=("/rhex/ground_truth",)))
+    assert "no rhex/ground_truth" in render3d.render_bag(trial, tmp_path, animation.FPS, 1.0)["skipped"]
+
+
+def test_render_mujoco_replays_the_ground_truth(trial_bag, tmp_path):
+    trial = load_trial(trial_bag)
+    made = render3d.render_bag(trial, tmp_path, animation.FPS, 1.0)
+    if "skipped" in made:
+        pytest.skip(made["skipped"])
+    images, total_ms = gif_frames(tmp_path / render3d.GIF)
+    expected = len(frames.frame_times(trial.duration))
+    assert made["frames"] == expected
+    # identical frames at rest are merged into one longer frame: the duration still holds them all
+    assert total_ms == expected * round(1000 / animation.FPS)
+    assert images[0].shape == (render3d.HEIGHT, render3d.WIDTH, 3)
+    assert np.any(images[0] != images[-1], axis=2).mean() > 0.02  # upside down, then upright
+    assert images[0].mean() > 100  # lit: not a black frame

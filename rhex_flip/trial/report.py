@@ -9,7 +9,8 @@ PNGs in the bag's folder, like the paper's Figs. 9-13:
 Thrust phases (FlipState THRUST_I, THRUST_II, FALLBACK) are shaded in every figure;
 time runs from the flip's start (the first FlipState phase after IDLE).
 With --animation also animation.gif (and .mp4 where ffmpeg is installed), the
-flip in the sagittal plane as the robot measured it (trial/animation.py).
+flip in the sagittal plane as the robot measured it (trial/animation.py); with
+--render mujoco also render_mujoco.gif, the ground truth replayed in 3D (trial/render3d.py).
 
 summary.json: success (FLIPPED reached), thrusts, max pitch, flip time, whether
 the tail lifted during a thrust (ground truth only, else null), the phases,
@@ -34,7 +35,7 @@ from rhex_flip_msgs.msg import FlipState  # noqa: E402
 
 from rhex_flip.model.motor import pair_torque_limits  # noqa: E402
 from rhex_flip.model.params import ParameterError, RobotParams, load_robot  # noqa: E402
-from rhex_flip.trial import animation  # noqa: E402
+from rhex_flip.trial import animation, render3d  # noqa: E402
 from rhex_flip.trial.bag_io import HIPS, PAIRS, Trial, hip_order, is_cut_short, load_trial, recover_bag  # noqa: E402
 from rhex_flip.trial.phases import PHASE_NAMES, THRUST_COLORS, flip_start, phase_runs, shade_thrusts  # noqa: E402
 
@@ -208,11 +209,12 @@ def plot_tail_force(trial: Trial, runs, origin: float, path: Path):
 
 
 def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: str | None = None,
-                 animate: bool = False, slow: float = 1.0) -> dict:
+                 animate: bool = False, slow: float = 1.0, render: str | None = None) -> dict:
     """Write FIGURES and summary.json for a bag (into its folder by default); returns the summary.
 
     animate: also the animation (animation.GIF, and MP4 where ffmpeg is), `slow` times slower
-    than real time. What it wrote, or why it did not, is in summary["animation"].
+    than real time; render="mujoco": also the 3D replay of the ground truth (render3d.GIF). What
+    each wrote, or why it did not, is in summary["animation"] and summary["render"].
     """
     bag = Path(bag)
     if is_cut_short(bag):
@@ -236,15 +238,18 @@ def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: 
     plot_duty(trial, runs, origin, out / FIGURES[2])
     plot_tail_force(trial, runs, origin, out / FIGURES[3])
     summary["figures"] = [str(out / f) for f in FIGURES]
-    if animate:
+    if animate or render:
         try:
             if robot is None:
                 raise animation.AnimationError("config/robot.yaml did not load: no geometry to draw")
             summary["animation"] = animation.write_animation(trial, robot, out, slow=slow)
         except animation.AnimationError as exc:
             summary["animation"] = {"skipped": str(exc)}
-    if "skipped" in summary.get("animation", {}):
-        print(f"[flip_report] {summary['animation']['skipped']}", file=sys.stderr)
+    if render == "mujoco":
+        summary["render"] = render3d.render_bag(trial, out, animation.FPS, slow, namespace)
+    for key in ("animation", "render"):
+        if "skipped" in summary.get(key, {}):
+            print(f"[flip_report] {summary[key]['skipped']}", file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
@@ -265,16 +270,20 @@ def main(argv=None) -> int:
                         help=f"also {animation.GIF} (and {animation.MP4} where ffmpeg is installed): the sagittal view")
     parser.add_argument("--slow", type=_positive, default=1.0, metavar="N",
                         help="play the animation N times slower than real time (default 1)")
+    parser.add_argument("--render", choices=("mujoco",),
+                        help=f"also {render3d.GIF}: the ground truth replayed in MuJoCo (needs EGL or OSMesa); "
+                             "implies --animation")
     args = parser.parse_args(argv)
     if not Path(args.bag).is_dir():
         print(f"flip_report: {args.bag} is not a bag folder", file=sys.stderr)
         return 2
-    s = write_report(args.bag, args.out, args.namespace, animate=args.animation, slow=args.slow)
+    s = write_report(args.bag, args.out, args.namespace, animate=args.animation, slow=args.slow, render=args.render)
     print(f"success={s['success']} thrusts={s['thrusts']} max_pitch={s['max_pitch']} "
           f"flip_time={s['flip_time']} tail_lifted={s['tail_lifted']} -> {Path(s['figures'][0]).parent}")
-    made = s.get("animation", {})
-    if "gif" in made:
-        print(f"animation: {made['gif']} ({made['frames']} frames, {made['gif_bytes'] / 1e6:.2f} MB)")
+    for key in ("animation", "render"):
+        made = s.get(key, {})
+        if "gif" in made:
+            print(f"{key}: {made['gif']} ({made['frames']} frames, {made['gif_bytes'] / 1e6:.2f} MB)")
     return 0
 
 
