@@ -8,6 +8,9 @@ PNGs in the bag's folder, like the paper's Figs. 9-13:
   tail_force.png  tail normal force F_zc: ground truth in simulation, and the model's prediction
 Thrust phases (FlipState THRUST_I, THRUST_II, FALLBACK) are shaded in every figure;
 time runs from the flip's start (the first FlipState phase after IDLE).
+With --animation also animation.gif (and .mp4 where ffmpeg is installed), the
+flip in the sagittal plane as the robot measured it (trial/animation.py); with
+--render mujoco also render_mujoco.gif, the ground truth replayed in 3D (trial/render3d.py).
 
 summary.json: success (FLIPPED reached), thrusts, max pitch, flip time, whether
 the tail lifted during a thrust (ground truth only, else null), the phases,
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -31,32 +35,11 @@ from rhex_flip_msgs.msg import FlipState  # noqa: E402
 
 from rhex_flip.model.motor import pair_torque_limits  # noqa: E402
 from rhex_flip.model.params import ParameterError, RobotParams, load_robot  # noqa: E402
-from rhex_flip.trial.bag_io import Trial, is_cut_short, load_trial, recover_bag  # noqa: E402
+from rhex_flip.trial import animation, render3d  # noqa: E402
+from rhex_flip.trial.bag_io import HIPS, PAIRS, Trial, hip_order, is_cut_short, load_trial, recover_bag  # noqa: E402
+from rhex_flip.trial.phases import PHASE_NAMES, THRUST_COLORS, flip_start, phase_runs, shade_thrusts  # noqa: E402
 
-PHASE_NAMES = {getattr(FlipState, n): n for n in dir(FlipState) if n.isupper() and n != "SLOT_TYPES"}
-THRUST_COLORS = {FlipState.THRUST_I: "tab:orange", FlipState.THRUST_II: "gold", FlipState.FALLBACK: "tab:purple"}
-PAIRS = ("rear", "middle", "front")
-HIPS = ("rear_left", "rear_right", "middle_left", "middle_right", "front_left", "front_right")
 FIGURES = ("pitch.png", "hip_torque.png", "duty.png", "tail_force.png")
-
-
-def phase_runs(trial: Trial) -> list[tuple[float, float, int]]:
-    """(start, end, phase) of each run of one FlipState phase [s since the bag start].
-
-    A run lasts until the next phase's first message; the last one until the bag's end.
-    """
-    flip = trial.get("rhex/flip_state")
-    if flip is None:
-        return []
-    t, phase = flip["t"], flip["phase"].astype(int)
-    first = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]])
-    ends = np.r_[t[first[1:]], max(trial.duration, t[-1])]
-    return [(float(t[i]), float(e), int(phase[i])) for i, e in zip(first, ends)]
-
-
-def flip_start(runs) -> float | None:
-    """Time of the first phase after IDLE (the goal's acceptance), None if the flip never started."""
-    return next((s for s, _, p in runs if p != FlipState.IDLE), None)
 
 
 def tail_lifted(trial: Trial, runs) -> bool | None:
@@ -114,13 +97,6 @@ def summarize(trial: Trial) -> dict:
     }
 
 
-def hip_order(names) -> list[int]:
-    """Indices of HIPS in a JointState's names (a name containing the hip's); identity if not all found."""
-    names = [str(n) for n in names]
-    found = [next((i for i, n in enumerate(names) if hip in n), None) for hip in HIPS]
-    return list(range(6)) if None in found else found
-
-
 def pair_limits(trial: Trial, robot: RobotParams):
     """(t, lower, upper, label): eq. (14) pair-torque limits at the joint_states hip speeds, or None.
 
@@ -145,9 +121,7 @@ def _figure(rows: int, title: str, runs, origin: float):
     fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(8.5, 1.2 + 2.3 * rows), squeeze=False)
     axes = axes[:, 0]
     for ax in axes:
-        for start, end, phase in runs:
-            if phase in THRUST_COLORS:
-                ax.axvspan(start - origin, end - origin, color=THRUST_COLORS[phase], alpha=0.18, lw=0)
+        shade_thrusts(ax, runs, origin)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time since flip start [s]")
     fig.suptitle(title)
@@ -234,8 +208,14 @@ def plot_tail_force(trial: Trial, runs, origin: float, path: Path):
     _finish(fig, (ax,), runs, path)
 
 
-def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: str | None = None) -> dict:
-    """Write FIGURES and summary.json for a bag (into its folder by default); returns the summary."""
+def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: str | None = None,
+                 animate: bool = False, slow: float = 1.0, render: str | None = None) -> dict:
+    """Write FIGURES and summary.json for a bag (into its folder by default); returns the summary.
+
+    animate: also the animation (animation.GIF, and MP4 where ffmpeg is), `slow` times slower
+    than real time; render="mujoco": also the 3D replay of the ground truth (render3d.GIF). What
+    each wrote, or why it did not, is in summary["animation"] and summary["render"].
+    """
     bag = Path(bag)
     if is_cut_short(bag):
         fixed = bag.with_name(bag.name + "_recovered")
@@ -258,8 +238,27 @@ def write_report(bag: str | Path, out_dir: str | Path | None = None, namespace: 
     plot_duty(trial, runs, origin, out / FIGURES[2])
     plot_tail_force(trial, runs, origin, out / FIGURES[3])
     summary["figures"] = [str(out / f) for f in FIGURES]
+    if animate or render:
+        try:
+            if robot is None:
+                raise animation.AnimationError("config/robot.yaml did not load: no geometry to draw")
+            summary["animation"] = animation.write_animation(trial, robot, out, slow=slow)
+        except animation.AnimationError as exc:
+            summary["animation"] = {"skipped": str(exc)}
+    if render == "mujoco":
+        summary["render"] = render3d.render_bag(trial, out, animation.FPS, slow, namespace)
+    for key in ("animation", "render"):
+        if "skipped" in summary.get(key, {}):
+            print(f"[flip_report] {summary[key]['skipped']}", file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number")
+    return value
 
 
 def main(argv=None) -> int:
@@ -267,13 +266,24 @@ def main(argv=None) -> int:
     parser.add_argument("bag", help="rosbag2 folder (MCAP or sqlite3)")
     parser.add_argument("--out", help="folder for the figures and summary.json (default: the bag's)")
     parser.add_argument("--namespace", help="robot namespace, when the bag holds several robots")
+    parser.add_argument("--animation", action="store_true",
+                        help=f"also {animation.GIF} (and {animation.MP4} where ffmpeg is installed): the sagittal view")
+    parser.add_argument("--slow", type=_positive, default=1.0, metavar="N",
+                        help="play the animation N times slower than real time (default 1)")
+    parser.add_argument("--render", choices=("mujoco",),
+                        help=f"also {render3d.GIF}: the ground truth replayed in MuJoCo (needs EGL or OSMesa); "
+                             "implies --animation")
     args = parser.parse_args(argv)
     if not Path(args.bag).is_dir():
         print(f"flip_report: {args.bag} is not a bag folder", file=sys.stderr)
         return 2
-    s = write_report(args.bag, args.out, args.namespace)
+    s = write_report(args.bag, args.out, args.namespace, animate=args.animation, slow=args.slow, render=args.render)
     print(f"success={s['success']} thrusts={s['thrusts']} max_pitch={s['max_pitch']} "
           f"flip_time={s['flip_time']} tail_lifted={s['tail_lifted']} -> {Path(s['figures'][0]).parent}")
+    for key in ("animation", "render"):
+        made = s.get(key, {})
+        if "gif" in made:
+            print(f"{key}: {made['gif']} ({made['frames']} frames, {made['gif_bytes'] / 1e6:.2f} MB)")
     return 0
 
 
