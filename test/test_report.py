@@ -1,5 +1,6 @@
 """flip_report on synthetic trial bags: figures, summary.json, and robot bags without ground truth."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -7,6 +8,7 @@ from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 from sensor_msgs.msg import BatteryState, JointState
 
+from rhex_flip.model.params import load_robot
 from rhex_flip.trial.bag_io import load_trial, message_definition, topic_for
 from rhex_flip.trial.report import FIGURES, HIPS, main, write_report
 from rhex_flip_msgs.msg import Attitude, BodyState, FlipState, HipTorque, MotorDuty
@@ -19,6 +21,8 @@ SCHEDULE = [(0.0, FlipState.IDLE), (0.1, FlipState.START), (0.2, FlipState.POSE_
             (1.5, FlipState.FALLBACK), (1.8, FlipState.ASCENT), (2.1, FlipState.FLIPPED)]
 THRUSTS = (FlipState.THRUST_I, FlipState.FALLBACK)
 PITCH_KNOTS = ([0.0, 0.4, 1.1, 1.45, 1.5, 2.1, 2.4], [0.0, 0.0, 1.1, 0.35, 0.35, 1.9, 2.45])
+ROBOT = load_robot()
+LIFT = 0.02   # [m] how far the synthetic tail corner rises in its lift window
 
 
 def phase_at(t, schedule):
@@ -43,8 +47,11 @@ def synthetic_trial(schedule=SCHEDULE, duration=2.4, ground_truth=True, lift=(0.
                                                 effort=[tau / 2 * 0.9] * 6), t))
         if ground_truth:
             down = not (lift[0] <= t < lift[1])
-            out.append(("/rhex/ground_truth", BodyState(pitch=pitch + 0.01, pitch_rate=rate, tail_contact=down,
-                                                        tail_normal_force=35.0 * thrusting * down), t))
+            truth = BodyState(pitch=pitch + 0.01, pitch_rate=rate, tail_contact=down,
+                              tail_normal_force=35.0 * thrusting * down)
+            # the COM over the tail corner on the ground, LIFT higher while the tail is up
+            truth.position.z = ROBOT.d * math.sin(truth.pitch) + ROBOT.h * math.cos(truth.pitch) + (0 if down else LIFT)
+            out.append(("/rhex/ground_truth", truth, t))
         if k % 10 == 0:
             count = sum(1 for start, p in schedule if start <= t and p in THRUSTS)
             out.append(("/rhex/flip_state", FlipState(phase=phase, thrust_count=count, controller="model_based"), t))
@@ -79,7 +86,7 @@ def test_report_of_a_simulated_flip_writes_figures_and_the_summary(tmp_path):
     assert summary["max_pitch"] == pytest.approx(1.9, abs=1e-3)
     assert summary["max_pitch_ground_truth"] == pytest.approx(1.91, abs=1e-3)
     assert summary["flip_time"] == pytest.approx(2.1 - 0.1, abs=0.021)  # START -> FLIPPED, FlipState at 50 Hz
-    assert summary["tail_lifted"] is True  # lifts at 0.8-0.85 s, inside THRUST_II
+    assert summary["tail_lift_max"] == pytest.approx(LIFT, abs=1e-6)  # lifts at 0.8-0.85 s, inside THRUST_II
     assert summary["controller"] == "model_based"
     assert [p["phase"] for p in summary["phases"]][:5] == ["IDLE", "START", "POSE_I", "POSE_II", "THRUST_I"]
     topics = summary["topics"]
@@ -89,7 +96,7 @@ def test_report_of_a_simulated_flip_writes_figures_and_the_summary(tmp_path):
 
 def test_tail_lift_outside_thrust_phases_is_not_a_lift(tmp_path):
     bag = write_bag(tmp_path / "sim_trial", synthetic_trial(lift=(1.2, 1.3)))  # during DESCENT
-    assert write_report(bag)["tail_lifted"] is False
+    assert write_report(bag)["tail_lift_max"] == pytest.approx(0.0, abs=1e-6)
 
 
 def test_robot_bag_without_ground_truth_in_sqlite3_still_reports(tmp_path):
@@ -100,7 +107,7 @@ def test_robot_bag_without_ground_truth_in_sqlite3_still_reports(tmp_path):
     assert "rhex/ground_truth" not in load_trial(bag).series
     assert summary["success"] is False and summary["final_phase"] == "ABORTED"
     assert summary["thrusts"] == 1 and summary["flip_time"] is None
-    assert summary["tail_lifted"] is None and summary["max_pitch_ground_truth"] is None
+    assert summary["tail_lift_max"] is None and summary["max_pitch_ground_truth"] is None
     assert summary["max_pitch"] == pytest.approx(1.1)  # the first apex; the flip never came
     assert all((tmp_path / "report" / name).stat().st_size > 20_000 for name in FIGURES)
 

@@ -49,7 +49,11 @@ def test_table_values_are_those_of_the_per_trial_json(swept):
         pitch = [r["max_pitch"] for r in mine]
         assert float(row["max_pitch_mean"]) == pytest.approx(statistics.fmean(pitch), rel=1e-5)
         assert float(row["max_pitch_std"]) == pytest.approx(statistics.pstdev(pitch), rel=1e-4, abs=1e-6)
-        assert int(row["tail_lifted"]) == sum(bool(r["tail_lifted"]) for r in mine)
+        tails = [r["tail_lift_max"] for r in mine]
+        assert float(row["tail_lift_max"]) == pytest.approx(max(tails), rel=1e-5)
+        assert int(row["tail_down"]) == sum(t <= sweep.TAIL_DOWN for t in tails)
+        assert all(len(r["thrust_apex"]) == r["thrusts"] for r in mine)
+        assert float(row["apex_1"]) == pytest.approx(statistics.fmean(r["thrust_apex"][0] for r in mine), rel=1e-5)
         reported = [r for r in mine if r["flip_time"] is not None]  # the controller reached FLIPPED
         assert int(row["flipped_reported"]) == len(reported) >= len(flipped)
         if reported:
@@ -74,17 +78,22 @@ def test_each_worker_runs_on_its_own_ros_domain_and_bags_are_deleted(swept):
 def test_summary_counts_failed_runs_apart_and_thrusts_over_reported_flips():
     recs = [
         {"scenario": "carpet", "seed": 1, "success": True, "thrusts": 1, "max_pitch": 1.4, "flip_time": 0.5,
-         "tail_lifted": False, "wall_time": 3.0, "error": None},
+         "tail_lift_max": 0.004, "stick_delay": 0.010, "thrust_apex": [1.4], "thrust_peak_energy": [19.0],
+         "wall_time": 3.0, "error": None},
         {"scenario": "carpet", "seed": 2, "success": True, "thrusts": 3, "max_pitch": 1.5, "flip_time": 2.5,
-         "tail_lifted": True, "wall_time": 3.0, "error": None},
+         "tail_lift_max": 0.030, "stick_delay": -0.050, "thrust_apex": [0.7, 0.8, 1.5],
+         "thrust_peak_energy": [12.0, 14.0, 19.0], "wall_time": 3.0, "error": None},
         {"scenario": "carpet", "seed": 3, "success": True, "thrusts": 1, "max_pitch": 1.6, "flip_time": 0.6,
-         "tail_lifted": False, "wall_time": 3.0, "error": None},
+         "tail_lift_max": 0.008, "stick_delay": 0.020, "thrust_apex": [1.6], "thrust_peak_energy": [20.0],
+         "wall_time": 3.0, "error": None},
         {"scenario": "carpet", "seed": 4, "success": False, "thrusts": 5, "max_pitch": 0.7, "flip_time": None,
-         "tail_lifted": None, "wall_time": 3.0, "error": None},
+         "tail_lift_max": None, "stick_delay": None, "thrust_apex": [], "thrust_peak_energy": [],
+         "wall_time": 3.0, "error": None},
         {"scenario": "carpet", "seed": 5, "error": "TrialError: boom", "wall_time": 1.0},
         # FLIPPED reported, but the ground truth does not lie upright at the end: not a success.
         {"scenario": "carpet", "seed": 6, "success": False, "thrusts": 1, "max_pitch": 1.45, "flip_time": 0.7,
-         "tail_lifted": True, "wall_time": 3.0, "error": None},
+         "tail_lift_max": 0.012, "stick_delay": 0.040, "thrust_apex": [1.45], "thrust_peak_energy": [18.0],
+         "wall_time": 3.0, "error": None},
     ]
     (row,) = sweep.summarise(recs, [sweep.Scenario("carpet")])
     assert (row["trials"], row["errors"], row["successes"], row["flipped_reported"]) == (5, 1, 3, 4)
@@ -92,18 +101,41 @@ def test_summary_counts_failed_runs_apart_and_thrusts_over_reported_flips():
     assert (row["thrusts_mode"], row["thrusts_min"], row["thrusts_max"]) == (1, 1, 3)
     assert row["max_pitch_mean"] == pytest.approx(1.33)
     assert row["flip_time_mean"] == pytest.approx(4.3 / 4)
-    assert (row["tail_lifted"], row["tail_known"]) == (2, 4)
+    assert (row["tail_down"], row["tail_known"]) == (2, 4) and row["tail_lift_median"] == pytest.approx(0.010)
+    assert row["one_thrust_tail_down"] == 2          # seeds 1 and 3: flipped, 1 thrust, tail <= 10 mm
+    assert (row["stick_on_time"], row["stick_known"]) == (2, 4) and row["stick_delay_min"] == pytest.approx(-0.05)
+    assert row["apex_1"] == pytest.approx((1.4 + 0.7 + 1.6 + 1.45) / 4) and row["apex_3"] == pytest.approx(1.5)
     assert row["mu_t"] == 0.7 and row["paper_success"] == "100 %"
     md = sweep.markdown([row], [1, 2, 3, 4, 5, 6])
-    assert "| carpet | 0.7 | 5, 1 could not run | 60 % (3/5) | 4 | 1 (1-3) | 1.33 ± 0.32 | 1.075 ± 0.826 | 2/4 |" in md
+    assert ("| carpet | 0.7 | 5, 1 could not run | 60 % (3/5) | 2/5 | 1 (1-3) | 10 (30), 2/4 <= 10 "
+            "| +15 (-50..+40), 2/4 in 0-30 | 1.29 / 0.80 / 1.50 | 17.2 / 14.0 / 19.0 | 1.33 ± 0.32 "
+            "| 1.075 ± 0.826 |") in md
 
 
-def test_scenarios_name_a_surface_and_optionally_a_controller():
+def test_scenarios_name_a_surface_and_optionally_a_controller_and_a_plant():
     assert sweep.Scenario.parse("linoleum:open_loop") == sweep.Scenario("linoleum", "open_loop")
     assert sweep.Scenario.parse("carpet").name == "carpet"
+    assert sweep.Scenario.parse("carpet:open_loop@model") == sweep.Scenario("carpet", "open_loop", "", "model")
     with pytest.raises(ValueError, match="controller"):
         sweep.Scenario.parse("carpet:magic")
+    with pytest.raises(ValueError, match="plant"):
+        sweep.Scenario.parse("carpet@lego")
+    with pytest.raises(ValueError, match="mujoco plant only"):
+        sweep.Scenario.parse("carpet@model+imu_drop_10")
     assert sweep.main(["--scenarios", "moon_dust", "--out", "/nonexistent/x"]) == 2
+
+
+def test_model_plant_rows_run_in_the_closed_loop_beside_the_robots(tmp_path):
+    """--plant crosses every scenario with the paper's rigid model (closed loop, no ROS)."""
+    out = tmp_path / "out"
+    assert sweep.main(["--seeds", "1", "--scenarios", "linoleum", "--plant", "mujoco,model", "--trial",
+                       "closed-loop", "--jobs", "2", "--out", str(out)]) == 0
+    recs = {r["scenario"]: r for r in records(out)}
+    assert set(recs) == {"linoleum", "linoleum@model"}
+    assert recs["linoleum@model"]["plant"] == "model" and recs["linoleum@model"]["trial"] == "closed-loop"
+    assert all(r["success"] and r["thrusts"] == 1 for r in recs.values())
+    table = [line for line in (out / "sweep.md").read_text().splitlines() if line.startswith("| linoleum")]
+    assert len(table) == 2 and table[1].startswith("| linoleum@model |") and "100 %" in table[1]
 
 
 def test_progress_bar_is_plain_text_with_count_and_eta():

@@ -30,11 +30,12 @@ def linoleum_trial(tmp_path_factory):
     return summary
 
 
-def test_linoleum_model_based_flips_in_one_thrust(linoleum_trial):
+def test_linoleum_model_based_flips_in_one_thrust_with_the_tail_down(linoleum_trial):
     s = linoleum_trial
     assert s.success, s.message
-    assert s.thrusts == 1
-    assert s.max_pitch > 1.37
+    assert s.thrusts == 1 and len(s.thrust_apex) == 1
+    assert 1.37 < s.max_pitch < 1.5 and abs(s.max_pitch - 1.4234) > 1e-4   # the truth's, not the FLIPPED threshold
+    assert s.tail_lift_max <= 0.010 and 0.0 <= s.stick_delay <= 0.030
 
 
 def test_every_commanded_torque_within_motor_limits_at_that_speed(linoleum_trial):
@@ -96,9 +97,13 @@ def test_flip_trial_json_summary_is_the_last_line(tmp_path):
                           "--bag", str(tmp_path / "ol"), "--json"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
-    for key in ("surface", "controller", "success", "thrusts", "max_pitch", "flip_time", "tail_lifted", "bag"):
+    for key in ("surface", "controller", "success", "thrusts", "max_pitch", "flip_time", "tail_lift_max",
+                "stick_delay", "thrust_apex", "thrust_peak_energy", "bag"):
         assert key in summary
     assert summary["controller"] == "open_loop" and summary["success"] is False
+    # measured, not thresholds: the truth's largest pitch, one apex per thrust, the tail corner's height
+    assert summary["max_pitch"] == pytest.approx(max(summary["thrust_apex"]), abs=1e-9)
+    assert len(summary["thrust_apex"]) == summary["thrusts"] and 0.0 <= summary["tail_lift_max"] < 0.05
     assert Path(summary["bag"]).is_dir()
 
 

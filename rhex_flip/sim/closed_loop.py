@@ -8,6 +8,7 @@ controller, and the reference the ROS tests are compared with.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -23,6 +24,7 @@ from rhex_flip.model import kinematics as kin
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams, SurfaceParams
 
+from .model_plant import ModelPlant
 from .sim_params import SimParams
 from .simulator import Pose, Simulator
 
@@ -34,7 +36,8 @@ class TrialLog:
     """Per-cycle arrays of one closed-loop run and its outcome."""
 
     columns: dict = field(default_factory=dict)
-    success: bool = False     # the machine reported FLIPPED and the robot ends upright (the ROS trial's verdict)
+    success: bool = False     # the machine reported FLIPPED and the robot ends upright (the ROS trial's verdict;
+    #                           on the model plant, which stops at the tip-over, FLIPPED alone)
     flipped: bool = False     # the machine reported FLIPPED
     upright: bool = False     # ground truth at the end: |alpha| > pi - UPRIGHT_TOLERANCE (on its belly)
     end_pitch: float = math.nan  # [rad] ground-truth alpha at the end of the run
@@ -62,7 +65,8 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
              tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN, spring_aware: bool = True,
              contact_config: ContactConfig = ContactConfig(),
-             sweep_config: SweepConfig | None = None, start_pose: Pose | None = None) -> TrialLog:
+             sweep_config: SweepConfig | None = None, start_pose: Pose | None = None,
+             plant: str = "mujoco") -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log.
 
     start_pose: where the robot starts before settling (default: the start
@@ -72,7 +76,15 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     ABORTED), even past t_max, so that the landing is seen: success needs the
     robot upright (on its belly) at the end, as in the ROS trial.
     """
-    sim = Simulator(robot, sim_params, surface, seed=seed)
+    if plant == "model":
+        # The paper's model simulation (Sec. VI-D): its rigid point-toe model as the plant, the same
+        # controller cores on point toes, the stick read from the true toe velocity.
+        robot = dataclasses.replace(robot, toe_radius=0.0)
+        sim = ModelPlant(robot, sim_params, surface, seed=seed)
+    elif plant == "mujoco":
+        sim = Simulator(robot, sim_params, surface, seed=seed)
+    else:
+        raise ValueError(f"plant {plant!r} must be 'mujoco' or 'model'")
     if start_pose is not None:
         sim.reset(start_pose)
     dt = sim_params.control_period
@@ -95,8 +107,9 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         e = est.update(s.gyro, s.accel, dt, kin.pitch_from_legs(robot, s.hip_angle))
         c = det.update(e.pitch, e.pitch_rate, e.pitch_acceleration, e.velocity, e.velocity_sigma, s.hip_angle,
                        s.hip_velocity, dt)
+        stuck = bool(s.truth.pair_stuck[0]) if plant == "model" else c.rear_toe_stuck
         m = Measurement(s.t, e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle, s.hip_velocity,
-                        s.battery_voltage, c.in_contact, c.rear_toe_stuck, c.compression)
+                        s.battery_voltage, c.in_contact, stuck, c.compression)
         if not started and s.t >= rest_time:
             machine.start(s.t, max_thrusts)
             started = True
@@ -111,7 +124,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
                 est_acc=e.pitch_acceleration, phase=int(out.phase), thrusts=out.thrust_count,
                 torque=out.motor_torque.copy(), duty=duty.copy(), tail_force=g.tail_normal_force,
                 tail_contact=g.tail_normal_force > 0.0, pair_contact=g.pair_contact.copy(),
-                pair_stuck=g.pair_stuck.copy(), est_contact=c.in_contact.copy(), est_stuck=c.rear_toe_stuck,
+                pair_stuck=g.pair_stuck.copy(), est_contact=c.in_contact.copy(), est_stuck=stuck,
                 evidence=c.evidence, energy=body_energy(robot, g, z_rest), x=g.position[0], z=g.position[2],
                 toe_speed=c.toe_speed.copy(), toe_speed_sigma=c.toe_speed_sigma.copy(),
                 compression=c.compression.copy(), true_compression=g.leg_compression.reshape(3, 2).mean(1),
@@ -133,6 +146,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     log.flipped = machine.phase == Phase.FLIPPED
     log.end_pitch = float(s.truth.alpha)
     log.upright = abs(log.end_pitch) > math.pi - UPRIGHT_TOLERANCE
-    log.success = log.flipped and log.upright
+    # The model plant stops at the tip-over (its landing is not the paper's model): FLIPPED is the flip.
+    log.success = log.flipped and (log.upright or plant == "model")
     log.thrusts, log.max_pitch, log.message = machine.a.thrusts, machine.a.max_pitch, machine.a.message
     return log

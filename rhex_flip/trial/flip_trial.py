@@ -84,7 +84,9 @@ def main(argv=None) -> int:
     verdict = "FLIPPED" if s.success else "did not flip"
     print(f"{verdict}: {s.thrusts} thrust(s), max pitch {s.max_pitch:.3f} rad, "
           f"flip time {s.flip_time if s.flip_time is None else round(s.flip_time, 3)} s, "
-          f"tail lifted during a thrust: {s.tail_lifted}, {s.message}")
+          + ("" if s.tail_lift_max is None else f"tail corner up {1000 * s.tail_lift_max:.1f} mm during the thrusts, ")
+          + ("" if s.stick_delay is None else f"stuck-toe switch {1000 * s.stick_delay:+.0f} ms after the true stick, ")
+          + s.message)
     print(f"bag: {s.bag}" + (f"  figures: {s.bag}/*.png" if out.get("figures") else "")
           + (f"  animation: {out['animation']}" if out.get("animation") else ""))
     if args.json:

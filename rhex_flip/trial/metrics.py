@@ -3,7 +3,7 @@
 Everything here is ground truth the simulator knows and the robot does not:
 the tail corner's height, when the rear toe truly sticks, the energy. The
 controller's own view (its phase, its contact model) says when it acted.
-Phases are rhex_flip_msgs/FlipState values.
+Phases are rhex_flip_msgs/FlipState values (control.flip_machine.Phase).
 """
 from __future__ import annotations
 
@@ -11,10 +11,13 @@ import math
 
 import numpy as np
 
+from rhex_flip.control.flip_machine import THRUST_PHASES, Phase
+from rhex_flip.control.max_thrust import MODEL_CODE
+from rhex_flip.model.dynamics import Contact
 from rhex_flip.model.params import RobotParams
 
-THRUST_PHASES = (4, 5, 10)    # THRUST_I, THRUST_II, FALLBACK
-FLIPPED, ABORTED, IDLE = 11, 12, 0
+FLIPPED, IDLE = Phase.FLIPPED, Phase.IDLE
+STUCK_MODEL = MODEL_CODE[Contact.STUCK_REAR]   # HipTorque.contact_model of the stuck-toe model
 STICK_RUN = 3                 # [samples] a true stick must last this long (the sim's stuck flag flickers)
 
 
@@ -101,3 +104,17 @@ def thrust_summaries(phase, thrusts, pitch, energy) -> list[dict]:
 def finite_or_none(x) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
+
+def log_figures(robot: RobotParams, log) -> dict:
+    """The trial summary's measured figures of a closed-loop run (sim.closed_loop.TrialLog)."""
+    a = log.array
+    per = thrust_summaries(a("phase"), a("thrusts"), a("pitch"), a("energy"))
+    return dict(success=bool(log.success), thrusts=int(log.thrusts),
+                max_pitch=max_pitch_until_flip(a("phase"), a("pitch")),
+                flip_time=finite_or_none(log.flip_time), message=log.message,
+                tail_lift_max=tail_lift_max(robot, a("phase"), a("pitch"), a("z")),
+                stick_delay=stick_delay(a("t"), a("phase"), a("thrusts"), a("pair_contact")[:, 1],
+                                        a("pair_stuck")[:, 0], a("contact_model") == STUCK_MODEL),
+                thrust_apex=[p["apex"] for p in per], thrust_peak_energy=[p["peak_energy"] for p in per],
+                peak_energy=float(a("energy").max()),
+                max_pitch_error=float(np.max(np.abs(a("pitch") - a("est_pitch")))))

@@ -35,24 +35,23 @@ from rhex_flip_msgs.msg import FlipState  # noqa: E402
 
 from rhex_flip.model.motor import pair_torque_limits  # noqa: E402
 from rhex_flip.model.params import ParameterError, RobotParams, load_robot  # noqa: E402
-from rhex_flip.trial import animation, render3d  # noqa: E402
+from rhex_flip.trial import animation, metrics, render3d  # noqa: E402
 from rhex_flip.trial.bag_io import HIPS, PAIRS, Trial, hip_order, is_cut_short, load_trial, recover_bag  # noqa: E402
 from rhex_flip.trial.phases import PHASE_NAMES, THRUST_COLORS, flip_start, phase_runs, shade_thrusts  # noqa: E402
 
 FIGURES = ("pitch.png", "hip_torque.png", "duty.png", "tail_force.png")
 
 
-def tail_lifted(trial: Trial, runs) -> bool | None:
-    """Ground truth says the tail left the ground during a thrust phase; None without ground truth."""
+def tail_lift_max(trial: Trial, runs, robot: RobotParams) -> float | None:
+    """The tail corner's largest height during the thrust phases [m] (ground truth; None without it)."""
     truth = trial.get("rhex/ground_truth")
-    if truth is None or not runs:
+    if truth is None or "position" not in truth or not runs:
         return None
     t = truth["t"]
-    thrusting = np.zeros(len(t), dtype=bool)
-    for start, end, phase in runs:
-        if phase in THRUST_COLORS:
-            thrusting |= (t >= start) & (t < end)
-    return bool(np.any(thrusting & ~truth["tail_contact"].astype(bool)))
+    phase = np.zeros(len(t), dtype=int)
+    for start, end, p in runs:
+        phase[(t >= start) & (t < end)] = p
+    return metrics.tail_lift_max(robot, phase, truth["pitch"], np.asarray(truth["position"])[:, 2])
 
 
 def _max(series, field, until: float | None = None) -> float | None:
@@ -63,12 +62,14 @@ def _max(series, field, until: float | None = None) -> float | None:
     return None if values.size == 0 or np.all(np.isnan(values)) else float(np.nanmax(values))
 
 
-def summarize(trial: Trial) -> dict:
+def summarize(trial: Trial, robot: RobotParams | None = None) -> dict:
     """The trial's outcome and its topics' counts and rates (times in s from the flip's start).
 
     max_pitch is taken up to FLIPPED (the whole attempt when it never came), as
     flip_trial reports it: the roll onto the belly afterwards is the landing.
+    robot: the constants for the tail corner's geometry (default config/robot.yaml).
     """
+    robot = robot or load_robot()
     runs = phase_runs(trial)
     flip = trial.get("rhex/flip_state")
     t0 = flip_start(runs)
@@ -85,7 +86,7 @@ def summarize(trial: Trial) -> dict:
         "max_pitch": max_pitch,
         "max_pitch_ground_truth": _max(trial.get("rhex/ground_truth"), "pitch", until),
         "flip_time": flipped[0] - t0 if flipped and t0 is not None else None,
-        "tail_lifted": tail_lifted(trial, runs),
+        "tail_lift_max": tail_lift_max(trial, runs, robot),
         "final_phase": PHASE_NAMES.get(runs[-1][2]) if runs else None,
         "controller": str(flip["controller"][-1]) if flip is not None else None,
         "flip_start_in_bag": t0,
@@ -279,7 +280,7 @@ def main(argv=None) -> int:
         return 2
     s = write_report(args.bag, args.out, args.namespace, animate=args.animation, slow=args.slow, render=args.render)
     print(f"success={s['success']} thrusts={s['thrusts']} max_pitch={s['max_pitch']} "
-          f"flip_time={s['flip_time']} tail_lifted={s['tail_lifted']} -> {Path(s['figures'][0]).parent}")
+          f"flip_time={s['flip_time']} tail_lift_max={s['tail_lift_max']} -> {Path(s['figures'][0]).parent}")
     for key in ("animation", "render"):
         made = s.get(key, {})
         if "gif" in made:

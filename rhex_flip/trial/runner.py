@@ -24,9 +24,12 @@ from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from rhex_flip.control.flip_machine import THRUST_PHASES, Phase
+from rhex_flip.control.flip_machine import Phase
+from rhex_flip.model.params import load_robot, load_surface
+from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.clock_utils import stamp_ns
+from rhex_flip.trial import metrics
 from rhex_flip.trial.graph import CONTROLLER_NODES, NODES, InProcessGraph, graph_parameters, parameter_files, ros_args
 from rhex_flip.trial.recorder import BagRecorder
 from rhex_flip_msgs.action import SelfRight
@@ -66,14 +69,19 @@ class TrialOptions:
 
 @dataclass
 class TrialSummary:
+    """One trial's outcome. Figures marked (truth) come from the simulator's ground truth (None without it)."""
+
     surface: str
     controller: str
     seed: int
     success: bool = False
     thrusts: int = 0
-    max_pitch: float = 0.0
+    max_pitch: float = 0.0               # [rad] (truth) the largest pitch up to FLIPPED; else the controller's
     flip_time: float | None = None
-    tail_lifted: bool | None = None
+    tail_lift_max: float | None = None   # [m] (truth) the tail corner's largest height during the thrust phases
+    stick_delay: float | None = None     # [s] (truth) switch to the stuck-toe model minus the true rear-toe stick
+    thrust_apex: list = field(default_factory=list)          # [rad] (truth) per thrust: its apex
+    thrust_peak_energy: list = field(default_factory=list)   # [J] (truth) per thrust: the peak body energy
     bag: str = ""
     message: str = ""
     peak_energy: float | None = None
@@ -95,36 +103,38 @@ class _Client(Node):
         self.action = ActionClient(self, SelfRight, "self_right")
         self.start = self.create_client(Trigger, "rhex_sim/start")
         self.follower = self.create_publisher(Header, "rhex_sim/follower", 10)
-        self.truth: dict[int, tuple] = {}
+        self.truth: dict[int, tuple] = {}    # stamp -> (pitch, COM z, middle pair touching, rear stuck, energy)
         self.attitude: dict[int, float] = {}
+        self.states: dict[int, tuple] = {}   # stamp -> (phase, thrust count)
+        self.models: dict[int, int] = {}     # stamp -> HipTorque.contact_model
         self.phase = Phase.IDLE
-        self.thrusting = False
-        self.tail_lifted = False
         self.peak_energy = -math.inf
         self.t = -math.inf
         self.create_subscription(BodyState, "rhex/ground_truth", self.on_truth, 100)
         self.create_subscription(Attitude, "rhex/attitude", self.on_attitude, 100)
         self.create_subscription(FlipState, "rhex/flip_state", self.on_state, 100)
         self.t_answered = -math.inf  # stamp of the newest sample the optimizer has answered
-        self.create_subscription(HipTorque, "rhex/hip_torque",
-                                 lambda m: setattr(self, "t_answered", stamp_ns(m.header.stamp) * 1e-9), 100)
+        self.create_subscription(HipTorque, "rhex/hip_torque", self.on_torque, 100)
 
     def on_truth(self, m: BodyState):
         ns = stamp_ns(m.header.stamp)
         if len(self.truth) % 5 == 0:  # pace the lockstep simulator to what this process has recorded
             self.follower.publish(m.header)
         self.t = ns * 1e-9
-        self.truth[ns] = m.pitch
+        self.truth[ns] = (m.pitch, m.position.z, bool(m.toe_contact[1]), bool(m.toe_stuck[0]), m.energy)
         self.peak_energy = max(self.peak_energy, m.energy)
-        if self.thrusting and not m.tail_contact:
-            self.tail_lifted = True
 
     def on_attitude(self, m: Attitude):
         self.attitude[stamp_ns(m.header.stamp)] = m.pitch
 
+    def on_torque(self, m: HipTorque):
+        ns = stamp_ns(m.header.stamp)
+        self.t_answered = ns * 1e-9
+        self.models[ns] = m.contact_model
+
     def on_state(self, m: FlipState):
         phase = Phase(m.phase)
-        self.thrusting = phase in THRUST_PHASES
+        self.states[stamp_ns(m.header.stamp)] = (m.phase, m.thrust_count)
         if phase != self.phase:
             self.phase = phase
             if self.progress:
@@ -134,13 +144,29 @@ class _Client(Node):
         common = self.truth.keys() & self.attitude.keys()
         if not common:
             return None
-        return max(abs(math.remainder(self.truth[k] - self.attitude[k], 2 * math.pi)) for k in common)
+        return max(abs(math.remainder(self.truth[k][0] - self.attitude[k], 2 * math.pi)) for k in common)
+
+    def measured(self, robot) -> dict:
+        """The summary's ground-truth figures (rhex_flip.trial.metrics) over the samples whose truth, flip
+        state and torque answer all arrived; {} without ground truth."""
+        stamps = sorted(self.truth.keys() & self.states.keys() & self.models.keys())
+        if not stamps:
+            return {}
+        pitch, z, middle, stuck, energy = (np.array(c) for c in zip(*(self.truth[k] for k in stamps)))
+        phase, thrusts = (np.array(c) for c in zip(*(self.states[k] for k in stamps)))
+        model = np.array([self.models[k] for k in stamps])
+        t = np.array(stamps) * 1e-9
+        per = metrics.thrust_summaries(phase, thrusts, pitch, energy)
+        return dict(max_pitch=metrics.max_pitch_until_flip(phase, pitch),
+                    tail_lift_max=metrics.tail_lift_max(robot, phase, pitch, z),
+                    stick_delay=metrics.stick_delay(t, phase, thrusts, middle, stuck, model == metrics.STUCK_MODEL),
+                    thrust_apex=[p["apex"] for p in per], thrust_peak_energy=[p["peak_energy"] for p in per])
 
     def upright(self) -> bool | None:
         """Ground truth at the end: the robot lies on its other face (pitch near +-pi)."""
         if not self.truth:
             return None
-        return abs(self.truth[max(self.truth)]) > math.pi - 0.5
+        return abs(self.truth[max(self.truth)][0]) > math.pi - 0.5
 
 
 def _with_pause(opts: TrialOptions) -> dict:
@@ -299,7 +325,10 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             summary.flip_time = float(result.duration) if result.success else None
         else:
             summary.message = "stopped before the result"
-        summary.tail_lifted = client.tail_lifted
+        plant, _ = load_sim_params(opts.sim_params_file).plant(load_robot(), load_surface(opts.surface))
+        for key, value in client.measured(plant).items():
+            if value is not None or key != "max_pitch":
+                setattr(summary, key, value)
         summary.peak_energy = client.peak_energy if math.isfinite(client.peak_energy) else None
         summary.max_pitch_error = client.pitch_error()
         summary.sim_time = max(client.t, 0.0)

@@ -1,14 +1,19 @@
 """flip_sweep: N seeded simulated flip trials per scenario, summarised like the paper's Table IV.
 
-A scenario is SURFACE[:CONTROLLER][+FAULT] (a file of config/surfaces/, controller
-model_based by default or open_loop, and optionally one of the fault presets
-of FAULTS, rhex_sim fault.* parameters; --faults crosses every scenario with
-a list of presets). Trials run in --jobs worker processes
-(multiprocessing 'spawn'); each worker is its own ROS 2 domain
-(ROS_DOMAIN_ID = --domain-base + worker index, discovery on localhost only),
-set before rclpy is imported, and runs its trials one after another with the
-five nodes in its own process, lockstep on sim time (run_trial,
-single_process=True): a trial is deterministic in its seed.
+A scenario is SURFACE[:CONTROLLER][@PLANT][+FAULT] (a file of config/surfaces/,
+controller model_based by default or open_loop, plant mujoco (the simulated
+RHex, default) or model (the paper's rigid model, sim.model_plant, Sec.
+VI-D), and optionally one of the fault presets of FAULTS, rhex_sim fault.*
+parameters; --faults crosses every scenario with a list of presets, --plant
+with a list of plants). Trials run in --jobs worker processes
+(multiprocessing 'spawn'). A ROS trial (--trial ros, the default) runs the
+five nodes in the worker's process, lockstep on sim time (run_trial,
+single_process=True), each worker on its own ROS 2 domain (ROS_DOMAIN_ID =
+--domain-base + worker index, discovery on localhost only) set before rclpy
+is imported. A closed-loop trial (--trial closed-loop; always on the model
+plant, whose stick the paper reads from the true toe velocity) runs the same
+controller cores without ROS (sim.closed_loop.run_flip). Either is
+deterministic in its seed.
 
 Writes into --out: logs/worker_<i>.log (the nodes' console output), trials.jsonl (one TrialSummary JSON object per trial, in
 completion order; failed runs carry "error"), sweep.csv and sweep.md (one row
@@ -36,6 +41,8 @@ from pathlib import Path
 from rhex_flip.model.params import ParameterError, load_surface
 
 CONTROLLERS = ("model_based", "open_loop")
+PLANTS = ("mujoco", "model")
+TRIAL_KINDS = ("ros", "closed-loop")
 DEFAULT_SCENARIOS = ("linoleum", "carpet", "asphalt", "packed_dirt", "thin_grass", "thick_grass",
                      "linoleum_scaled", "linoleum:open_loop")
 
@@ -44,8 +51,8 @@ PAPER = {
     "packed_dirt": {"mu_t": "0.55", "success": "100 %", "thrusts": "1", "note": ""},
     "asphalt": {"mu_t": "0.6", "success": "100 %", "thrusts": "1", "note": ""},
     "carpet": {"mu_t": "0.7", "success": "100 %", "thrusts": "1", "note": ""},
-    "thin_grass": {"mu_t": "-", "success": "90 %", "thrusts": "1", "note": ""},
-    "thick_grass": {"mu_t": "-", "success": "0 %", "thrusts": "-", "note": ""},
+    "thin_grass": {"mu_t": "-", "success": "90 %", "thrusts": "1", "note": "ground not modelled"},
+    "thick_grass": {"mu_t": "-", "success": "0 %", "thrusts": "-", "note": "ground not modelled"},
     "linoleum": {"mu_t": "0.39", "success": "100 %", "thrusts": "1", "note": "tail stays down"},
     "linoleum_scaled": {"mu_t": "0.39", "success": "100 % (10/10)", "thrusts": "3", "note": "limits cut 20/20/90 %"},
     "linoleum:open_loop": {"mu_t": "0.39", "success": "0 %", "thrusts": "-", "note": "max pitch ~0.75 rad"},
@@ -68,26 +75,46 @@ class Scenario:
     surface: str
     controller: str = "model_based"
     fault: str = ""
+    plant: str = "mujoco"
 
     @property
     def name(self) -> str:
         base = self.surface if self.controller == "model_based" else f"{self.surface}:{self.controller}"
+        base = base if self.plant == "mujoco" else f"{base}@{self.plant}"
         return f"{base}+{self.fault}" if self.fault else base
 
     @classmethod
     def parse(cls, text: str) -> "Scenario":
         head, _, fault = text.strip().partition("+")
+        head, _, plant = head.partition("@")
         surface, _, controller = head.partition(":")
-        controller = controller or "model_based"
+        controller, plant = controller or "model_based", plant or "mujoco"
         if controller not in CONTROLLERS:
             raise ValueError(f"scenario '{text}': controller must be one of {', '.join(CONTROLLERS)}")
+        if plant not in PLANTS:
+            raise ValueError(f"scenario '{text}': plant must be one of {', '.join(PLANTS)}")
         if fault and fault not in FAULTS:
             raise ValueError(f"scenario '{text}': fault must be one of {', '.join(FAULTS)}")
+        if fault and plant == "model":
+            raise ValueError(f"scenario '{text}': faults are rhex_sim parameters, for the mujoco plant only")
         load_surface(surface)  # ParameterError names the known surfaces
-        return cls(surface, controller, fault)
+        return cls(surface, controller, fault, plant)
 
 
 # -- worker processes ---------------------------------------------------------------------------------
+def closed_loop_trial(surface: str, controller: str, seed: int, plant: str, sim_params: str | None,
+                      sim_timeout: float | None) -> dict:
+    """One trial of the controller cores against a plant without ROS; the record's fields as run_trial's."""
+    from rhex_flip.model.params import load_robot
+    from rhex_flip.sim.closed_loop import run_flip
+    from rhex_flip.sim.sim_params import load_sim_params
+    from rhex_flip.trial import metrics
+    robot, t0 = load_robot(), time.monotonic()
+    log = run_flip(robot, load_surface(surface), load_sim_params(sim_params), controller=controller, seed=seed,
+                   t_max=1.0 + (sim_timeout or 12.0), plant=plant)
+    return {**metrics.log_figures(robot, log), "wall_time": time.monotonic() - t0}
+
+
 def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_timeout: float | None, log: str,
             sim_params: str | None = None):
     """Worker process: its own ROS domain, then trials from `tasks` until None.
@@ -106,17 +133,21 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial  # after the domain is set
 
     while (task := tasks.get()) is not None:
-        surface, controller, seed, bag, fault = task
-        record = {"scenario": Scenario(surface, controller, fault).name, "surface": surface, "controller": controller,
-                  "seed": seed, "worker": index, "domain_id": domain_id, "sim_params": sim_params, "fault": fault}
+        surface, controller, seed, bag, fault, plant, kind = task
+        record = {"scenario": Scenario(surface, controller, fault, plant).name, "surface": surface,
+                  "controller": controller, "plant": plant, "trial": kind, "seed": seed, "worker": index,
+                  "domain_id": domain_id, "sim_params": sim_params, "fault": fault}
         t0 = time.monotonic()
         try:
-            opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True,
-                                sim_params_file=sim_params,
-                                overrides={"rhex_sim": dict(FAULTS[fault])} if fault else {})
-            if sim_timeout:
-                opts.sim_timeout = sim_timeout
-            record.update(run_trial(opts).as_dict())
+            if kind == "closed-loop":
+                record.update(closed_loop_trial(surface, controller, seed, plant, sim_params, sim_timeout))
+            else:
+                opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True,
+                                    sim_params_file=sim_params,
+                                    overrides={"rhex_sim": dict(FAULTS[fault])} if fault else {})
+                if sim_timeout:
+                    opts.sim_timeout = sim_timeout
+                record.update(run_trial(opts).as_dict())
             record["error"] = None
         except (TrialError, Exception) as exc:  # one bad trial must not end the sweep
             record.update(error=f"{type(exc).__name__}: {exc}", wall_time=time.monotonic() - t0)
@@ -163,16 +194,21 @@ def _outcome(r: dict) -> str:
     if r.get("error"):
         return head + "ERROR " + r["error"].splitlines()[0][:80]
     verdict = "flipped" if r["success"] else "no flip"
-    return head + f"{verdict}, {r['thrusts']} thrust(s), max pitch {r['max_pitch']:.2f} rad, {r['wall_time']:.1f} s"
+    tail = r.get("tail_lift_max")
+    lift = "" if tail is None else f", tail up {1000 * tail:.0f} mm"
+    return head + f"{verdict}, {r['thrusts']} thrust(s), max pitch {r['max_pitch']:.2f} rad{lift}, {r['wall_time']:.1f} s"
 
 
 def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int = 2, domain_base: int | None = None,
               keep_bags: bool = False, sim_timeout: float | None = None, progress: Progress | None = None,
-              sim_params: str | None = None) -> list[dict]:
-    """Run every (scenario, seed) trial in `jobs` spawned worker processes; returns the per-trial records."""
+              sim_params: str | None = None, trial: str = "ros") -> list[dict]:
+    """Run every (scenario, seed) trial in `jobs` spawned worker processes; returns the per-trial records.
+
+    trial: "ros" or "closed-loop"; model-plant scenarios always run closed-loop."""
     out.mkdir(parents=True, exist_ok=True)
     bags = out / "bags"
-    tasks = [(sc.surface, sc.controller, seed, str(bags / f"{_file_name(sc.name)}_s{seed}"), sc.fault)
+    tasks = [(sc.surface, sc.controller, seed, str(bags / f"{_file_name(sc.name)}_s{seed}"), sc.fault, sc.plant,
+              "closed-loop" if sc.plant == "model" else trial)
              for sc in scenarios for seed in seeds]
     for task in tasks:
         if Path(bag := task[3]).exists():
@@ -231,6 +267,16 @@ def _mean_std(values) -> tuple[float | None, float | None]:
     return statistics.fmean(values), (statistics.pstdev(values) if len(values) > 1 else 0.0)
 
 
+TAIL_DOWN = 0.010                 # [m] a tail corner up no more than this during the thrusts counts as down
+STICK_WINDOW = (0.0, 0.030)       # [s] a switch this long after the true stick counts as on time
+SHOWN_THRUSTS = 4                 # apex and energy columns for thrusts 1..this
+
+
+def _stat(values, fn):
+    values = [v for v in values if v is not None]
+    return fn(values) if values else None
+
+
 def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
     """One row per scenario (in the given order) from the per-trial records."""
     rows = []
@@ -245,34 +291,52 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
         mode = max(sorted(thrusts), key=lambda k: thrusts[k]) if thrusts else None
         pitch_mean, pitch_std = _mean_std([r["max_pitch"] for r in ran])
         time_mean, time_std = _mean_std([r["flip_time"] for r in reported])
-        lifted = [r["tail_lifted"] for r in ran if r.get("tail_lifted") is not None]
+        tails = [r.get("tail_lift_max") for r in ran]
+        sticks = [r.get("stick_delay") for r in ran if r.get("stick_delay") is not None]
         try:
             mu_t = load_surface(sc.surface).mu_t
         except ParameterError:
             mu_t = None
-        paper = PAPER.get(sc.name, {})
-        rows.append({
-            "scenario": sc.name, "surface": sc.surface, "controller": sc.controller, "fault": sc.fault, "mu_t": mu_t,
+        paper = PAPER.get(sc.name if sc.plant == "mujoco" else Scenario(sc.surface, sc.controller).name, {})
+        row = {
+            "scenario": sc.name, "surface": sc.surface, "controller": sc.controller, "plant": sc.plant,
+            "fault": sc.fault, "mu_t": mu_t,
             "trials": len(ran), "errors": len(mine) - len(ran), "successes": len(flipped),
             "success_rate": len(flipped) / len(ran) if ran else None, "flipped_reported": len(reported),
+            "one_thrust_tail_down": sum(1 for r in flipped if r["thrusts"] == 1
+                                        and r.get("tail_lift_max") is not None and r["tail_lift_max"] <= TAIL_DOWN),
             "thrusts_mode": mode, "thrusts_min": min(thrusts) if thrusts else None,
             "thrusts_max": max(thrusts) if thrusts else None,
             "thrusts_all_min": min((r["thrusts"] for r in ran), default=None),
             "thrusts_all_max": max((r["thrusts"] for r in ran), default=None),
             "max_pitch_mean": pitch_mean, "max_pitch_std": pitch_std,
             "flip_time_mean": time_mean, "flip_time_std": time_std,
-            "tail_lifted": sum(bool(x) for x in lifted), "tail_known": len(lifted),
+            "tail_lift_median": _stat(tails, statistics.median), "tail_lift_max": _stat(tails, max),
+            "tail_down": sum(1 for x in tails if x is not None and x <= TAIL_DOWN),
+            "tail_known": sum(1 for x in tails if x is not None),
+            "stick_delay_median": _stat(sticks, statistics.median), "stick_delay_min": _stat(sticks, min),
+            "stick_delay_max": _stat(sticks, max), "stick_known": len(sticks),
+            "stick_on_time": sum(1 for x in sticks if STICK_WINDOW[0] <= x <= STICK_WINDOW[1]),
             "wall_time_mean": _mean_std([r.get("wall_time") for r in mine])[0],
             "paper_mu_t": paper.get("mu_t", ""), "paper_success": paper.get("success", ""),
             "paper_thrusts": paper.get("thrusts", ""), "paper_note": paper.get("note", ""),
-        })
+        }
+        for k in range(SHOWN_THRUSTS):
+            apex = [r["thrust_apex"][k] for r in ran if len(r.get("thrust_apex") or ()) > k]
+            energy = [r["thrust_peak_energy"][k] for r in ran if len(r.get("thrust_peak_energy") or ()) > k]
+            row[f"apex_{k + 1}"] = _stat(apex, statistics.fmean)
+            row[f"energy_{k + 1}"] = _stat(energy, statistics.fmean)
+        rows.append(row)
     return rows
 
 
-CSV_FIELDS = ("scenario", "surface", "controller", "fault", "mu_t", "trials", "errors", "successes", "success_rate",
-              "flipped_reported",
+CSV_FIELDS = ("scenario", "surface", "controller", "plant", "fault", "mu_t", "trials", "errors", "successes",
+              "success_rate", "flipped_reported", "one_thrust_tail_down",
               "thrusts_mode", "thrusts_min", "thrusts_max", "thrusts_all_min", "thrusts_all_max",
-              "max_pitch_mean", "max_pitch_std", "flip_time_mean", "flip_time_std", "tail_lifted", "tail_known",
+              "max_pitch_mean", "max_pitch_std", "flip_time_mean", "flip_time_std",
+              "tail_lift_median", "tail_lift_max", "tail_down", "tail_known",
+              "stick_delay_median", "stick_delay_min", "stick_delay_max", "stick_known", "stick_on_time",
+              *(f"{q}_{k + 1}" for k in range(SHOWN_THRUSTS) for q in ("apex", "energy")),
               "wall_time_mean", "paper_mu_t", "paper_success", "paper_thrusts", "paper_note")
 
 
@@ -300,26 +364,55 @@ def _thrusts(r) -> str:
     return f"{r['thrusts_mode']}{span}"
 
 
+def _tail(r) -> str:
+    if r["tail_lift_median"] is None:
+        return "-"
+    return (f"{1000 * r['tail_lift_median']:.0f} ({1000 * r['tail_lift_max']:.0f}), "
+            f"{r['tail_down']}/{r['tail_known']} <= {1000 * TAIL_DOWN:.0f}")
+
+
+def _stick(r) -> str:
+    if r["stick_delay_median"] is None:
+        return "-"
+    return (f"{1000 * r['stick_delay_median']:+.0f} ({1000 * r['stick_delay_min']:+.0f}..{1000 * r['stick_delay_max']:+.0f}),"
+            f" {r['stick_on_time']}/{r['stick_known']} in 0-{1000 * STICK_WINDOW[1]:.0f}")
+
+
+def _per_thrust(r, q, digits) -> str:
+    values = [r[f"{q}_{k + 1}"] for k in range(SHOWN_THRUSTS)]
+    shown = [f"{v:.{digits}f}" for v in values if v is not None]
+    return " / ".join(shown) if shown else "-"
+
+
 def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs: int | None = None,
              sim_params: str | None = None) -> str:
-    head = ("| scenario | mu_t | trials | success | FLIPPED reported | thrusts (mode, range) | max pitch [rad] "
-            "| flip time [s] | tail lifted | paper success | paper thrusts | paper note |")
+    head = ("| scenario | mu_t | trials | success | 1 thrust, tail down | thrusts (mode, range) "
+            "| tail lift [mm]: median (max), down | stick delay [ms]: median (range), on time "
+            "| apex per thrust [rad] | peak energy per thrust [J] | max pitch [rad] | flip time [s] "
+            "| paper success | paper thrusts | paper note |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         rate = "-" if r["success_rate"] is None else f"{100 * r['success_rate']:.0f} % ({r['successes']}/{r['trials']})"
         errors = f", {r['errors']} could not run" if r["errors"] else ""
         mu_t = "-" if r["mu_t"] is None else f"{r['mu_t']:g}"
-        lines.append(f"| {r['scenario']} | {mu_t} "
-                     f"| {r['trials']}{errors} | {rate} | {r['flipped_reported']} | {_thrusts(r)} "
+        lines.append(f"| {r['scenario']} | {mu_t} | {r['trials']}{errors} | {rate} "
+                     f"| {r['one_thrust_tail_down']}/{r['trials']} | {_thrusts(r)} | {_tail(r)} | {_stick(r)} "
+                     f"| {_per_thrust(r, 'apex', 2)} | {_per_thrust(r, 'energy', 1)} "
                      f"| {_pm(r['max_pitch_mean'], r['max_pitch_std'])} "
-                     f"| {_pm(r['flip_time_mean'], r['flip_time_std'], 3)} | {r['tail_lifted']}/{r['tail_known']} "
+                     f"| {_pm(r['flip_time_mean'], r['flip_time_std'], 3)} "
                      f"| {r['paper_success']} | {r['paper_thrusts']} | {r['paper_note']} |")
-    notes = [f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario), simulated RHex 1.5 (MuJoCo), lockstep.",
-             "mu_t: the controller's surface value (config/surfaces; thin and thick grass are estimates, the paper "
-             "gives none). Success: the controller reached FLIPPED and the ground truth lies upright at the end. "
-             "FLIPPED reported: trials whose controller reached FLIPPED; thrusts and flip time (goal to FLIPPED) "
-             "are over these. Max pitch: over all trials. Tail lifted: trials whose ground truth shows the tail "
-             "off the ground during a thrust phase."]
+    notes = [f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario), lockstep. Plants: the simulated "
+             "RHex 1.5 (MuJoCo; ROS trials unless --trial closed-loop) and, @model, the paper's rigid model "
+             "(sim.model_plant; closed loop, the stick read from the true toe velocity as in the paper's Fig. 10).",
+             "mu_t: the controller's surface value (config/surfaces; thin and thick grass are guesses on a rigid "
+             "floor: the ground is not modelled). Success: the controller reached FLIPPED and the ground truth "
+             "lies upright at the end (the model plant stops at the tip-over: FLIPPED). 1 thrust, tail down: "
+             f"successes in one thrust with the tail corner never more than {1000 * TAIL_DOWN:.0f} mm up. "
+             "Thrusts and flip time (goal to FLIPPED) are over the trials that reached FLIPPED. Tail lift: the "
+             "tail corner's largest height during the thrust phases (ground truth). Stick delay: the switch to "
+             "the stuck-toe model minus the true rear-toe stick in the first thrust (negative: early). Apex and "
+             "peak energy: means per thrust over the trials that had it. Max pitch: the ground truth's largest "
+             "up to FLIPPED, over all trials."]
     if sim_params:
         notes.append(f"Simulated plant with --sim-params {sim_params} (the controller keeps its surface values).")
     used = [r["fault"] for r in rows if r.get("fault")]
@@ -343,8 +436,13 @@ def parse_args(argv):
     p.add_argument("--first-seed", type=int, default=1, help="first seed (default 1)")
     p.add_argument("--seed-list", help="explicit comma-separated seeds (instead of --seeds/--first-seed)")
     p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS),
-                   help="comma-separated SURFACE[:CONTROLLER] (default: the 6 Table IV surfaces, "
+                   help="comma-separated SURFACE[:CONTROLLER][@PLANT] (default: the 6 Table IV surfaces, "
                         "linoleum_scaled and linoleum:open_loop)")
+    p.add_argument("--plant", default="mujoco", help="comma-separated plants crossed with every scenario: "
+                                                     f"{', '.join(PLANTS)} (the paper's rigid model; default mujoco)")
+    p.add_argument("--trial", choices=TRIAL_KINDS, default="ros",
+                   help="ros: the node graph, lockstep (default); closed-loop: the same cores without ROS "
+                        "(model-plant scenarios always)")
     p.add_argument("--faults", default="", help="comma-separated fault presets (" + ", ".join(FAULTS).replace("%", "%%") + "; 'none' "
                                                "for no fault) crossed with every scenario (default: no fault)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
@@ -388,6 +486,9 @@ def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         scenarios = [Scenario.parse(s) for s in args.scenarios.split(",") if s.strip()]
+        plants = [q.strip() for q in args.plant.split(",") if q.strip()]
+        scenarios = [Scenario.parse(sc.name.replace("+", f"@{q}+", 1) if sc.fault else f"{sc.name}@{q}")
+                     if q != "mujoco" and sc.plant == "mujoco" else sc for q in plants for sc in scenarios]
         if args.faults:
             faults = [f.strip() for f in args.faults.split(",") if f.strip()]
             scenarios = [Scenario.parse(f"{sc.name}+{f}" if f != "none" else sc.name)
@@ -411,7 +512,8 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     try:
         records = run_sweep(scenarios, seeds, out, args.jobs, args.domain_base, args.keep_bags, args.sim_timeout,
-                            Progress(total), str(Path(args.sim_params).resolve()) if args.sim_params else None)
+                            Progress(total), str(Path(args.sim_params).resolve()) if args.sim_params else None,
+                            args.trial)
     except (FileExistsError, RuntimeError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)
         return 2
