@@ -58,23 +58,13 @@ def outcome(lg) -> str:
     return f"{'flip' if lg.success else 'no flip'}/{lg.thrusts} thrust(s)/tail {1000 * tail_lift(lg):.0f} mm"
 
 
-@pytest.mark.parametrize("surface", ["linoleum", "asphalt", "packed_dirt"])
+@pytest.mark.parametrize("surface", ["linoleum", "carpet", "asphalt", "packed_dirt"])
 def test_flips_in_one_thrust_with_the_tail_down(surface):
     """Paper Sec. VI and Table IV: 100 % success in a single thrust, the tail on the ground. Success as in
     the ROS trial: FLIPPED reported and, 1.5 s later, the robot on its belly (|alpha| > pi - 0.5)."""
     runs = logs(surface)
     assert all(lg.success and lg.thrusts == 1 for lg in runs), [outcome(lg) for lg in runs]
     assert max(tail_lift(lg) for lg in runs) <= TAIL_DOWN, [outcome(lg) for lg in runs]
-
-
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured (seeds 1-20): 15/20 flip in one thrust with the tail down (<= 12 mm); the others stall with "
-    "the rear toes stuck at 0.84-0.92 rad and 14.3-15.1 J of the 17 J barrier (the rear pair's stall torque "
-    "cannot hold the body higher on carpet's sticking toes), and the renewed thrust reaches less (0.77-0.79 rad)"))
-def test_carpet_flips_in_one_thrust_with_the_tail_down():
-    runs = logs("carpet")
-    assert all(lg.success and lg.thrusts == 1 and tail_lift(lg) <= TAIL_DOWN for lg in runs), \
-        [outcome(lg) for lg in runs]
 
 
 def test_the_switch_to_the_stuck_toe_model_follows_the_true_stick():
@@ -85,9 +75,11 @@ def test_the_switch_to_the_stuck_toe_model_follows_the_true_stick():
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured (seeds 1-10): the apex grows from 0.70-0.73 rad (12.4-12.9 J) on the first thrust to "
-    "0.78-0.86 rad (13.8-14.5 J) on the second, then stalls there (3-4 thrusts, no flip): the scaled rear "
-    "pair cannot lift the body past ~0.85 rad with its toes stuck, below the 17 J tail-corner barrier"))
+    "measured (seeds 1-10): on the MuJoCo robot the apex grows from 0.70-0.74 rad (peak body energy "
+    "12.4-13.0 J) on the first thrust to 0.78-0.91 rad (13.5-14.9 J) on the second, then stays there "
+    "(3-4 thrusts, no flip, the tail down): the renewed thrust injects what the collision takes, below the "
+    "17 J tail-corner barrier. The paper's rigid model plant does worse: 0.72 rad (14.5 J, sliding KE "
+    "included), then 0.63-0.65 rad"))
 def test_linoleum_scaled_pumps_to_a_flip_with_the_tail_down():
     """Paper Sec. VI-E: with the torque limits cut 20/20/90 % the flip takes 3 thrusts, 10/10."""
     runs = logs("linoleum_scaled")
@@ -126,11 +118,9 @@ def test_thin_grass_fails_one_flip_in_ten():
     assert sum(lg.success for lg in runs) == 9
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured (seeds 1-5): the pitch error peaks at 0.044-0.059 rad through the scaled multi-thrust attempts, "
-    "at the kinematic reset after each impact, which reads the compressed front legs (up to 5 cm) as rigid"))
 def test_estimator_pitch_error_through_multi_thrust_attempts():
-    """Kinematic resets at each impact keep the attitude estimate within 0.05 rad over several thrusts."""
+    """Through several thrusts and impacts the estimate stays within 0.05 rad: each collision's kinematic
+    pitch, which reads the compressed front legs as rigid, is weighted against the gyro's own uncertainty."""
     errs = [pitch_error(lg)[in_attempt(lg)].max() for lg in logs("linoleum_scaled")]
     assert all(lg.thrusts >= 2 for lg in logs("linoleum_scaled"))
     assert max(errs) < 0.05, np.round(errs, 3)

@@ -88,8 +88,10 @@ def test_sigma_grows_with_the_velocity_sigma():
 
 
 def test_kinematic_stick_needs_debounce_samples_at_rest_and_slides_again():
-    det = ToeContactDetector(R, ContactConfig(method="kinematic", debounce=3))
-    a, hips = 0.6, _armed_state(0.6)
+    """With the middle legs down too: debounce samples to stick, as many to slide."""
+    det = ToeContactDetector(R, ContactConfig(method="kinematic", debounce=3, latched_debounce=10))
+    a = 0.2
+    hips = hips_for(a, [touching_gamma(a, 0), touching_gamma(a, 1), 0.0])
     # The toe at rest: v_b = 0, no pitch rate, no hip speed.
     seen = [update(det, a, 0.0, 0.0, hips).rear_toe_stuck for _ in range(4)]
     assert seen == [False, False, True, True]
@@ -98,6 +100,18 @@ def test_kinematic_stick_needs_debounce_samples_at_rest_and_slides_again():
     assert seen == [True, True, False]
     e = update(det, a, 0.0, 0.0, hips, v=(0.3, 0.0, 0.0))
     assert e.evidence > e.threshold and e.toe_speed[0] == pytest.approx(0.3, abs=1e-6) and e.armed
+
+
+def test_a_stick_with_the_rear_legs_alone_is_latched_against_stick_slip_chatter():
+    """The paper latches its detector once the rear toes stick; here a slip must outlast latched_debounce."""
+    det = ToeContactDetector(R, ContactConfig(method="kinematic", debounce=3, latched_debounce=10))
+    a, hips = 0.6, _armed_state(0.6)
+    assert [update(det, a, 0.0, 0.0, hips).rear_toe_stuck for _ in range(3)][-1] and det.latched
+    burst = [update(det, a, 0.0, 0.0, hips, v=(0.3, 0.0, 0.0)).rear_toe_stuck for _ in range(9)]
+    assert all(burst)                                  # a 9-sample slip burst: still the stuck-toe model
+    assert update(det, a, 0.0, 0.0, hips).rear_toe_stuck
+    slide = [update(det, a, 0.0, 0.0, hips, v=(0.3, 0.0, 0.0)).rear_toe_stuck for _ in range(10)]
+    assert slide[-2] and not slide[-1] and not det.latched   # the tenth sliding sample ends the stick
 
 
 def test_kinematic_stick_forgotten_when_the_rear_leg_leaves_the_ground():

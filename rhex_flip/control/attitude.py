@@ -38,6 +38,9 @@ class AttitudeConfig:
     #   the front legs are compressed by up to ~5 cm (1900 N/m each), which over the 0.47 m tail-to-
     #   front-hip lever reads ~0.1 rad too high. Only small (drift-sized) corrections are trusted.
     reset_hold: float = 0.05         # [s] after an impact, resets are applied for this long
+    impact_pitch_sigma: float = 0.05  # [rad] 1-sigma of the kinematic pitch at a collision: the front legs
+    #   compress by up to 5 cm then, 0.1 rad over the 0.47 m lever from the tail. With the robot's gyro
+    #   figures the reset is weighted by the two uncertainties (the gyro's, grown since the last rest).
     impact_window: float = 0.1       # [s] how recent the fall must be for a spike to count as a collision
 
 
@@ -62,8 +65,10 @@ class AttitudeEstimator:
     def __init__(self, config: AttitudeConfig = AttitudeConfig(), q0=None, bias0=None,
                  robot: RobotParams | None = None):
         """robot: the sensors' data-sheet figures, for the body velocity and its sigma (None: no velocity)."""
-        self.cfg = config
+        self.cfg, self.robot = config, robot
         self.velocity = InertialVelocity(robot) if robot is not None else None
+        self._moving_for = 0.0   # [s] since the last rest
+        self._rested_for = 0.0   # [s] how long that rest lasted (the bias was learnt that long)
         # [rad] at rest, a kinematic pitch within 3 sigma of the accelerometer's bias-limited tilt is trusted
         bias = robot.accel_bias_sigma if robot is not None else 0.05
         self._rest_window = 3.0 * bias / GRAVITY
@@ -117,6 +122,10 @@ class AttitudeEstimator:
         self._rest_for = self._rest_for + dt if still else 0.0
         at_rest = self._rest_for >= cfg.rest_time
         if at_rest:
+            self._moving_for, self._rested_for = 0.0, self._rest_for - cfg.rest_time
+        else:
+            self._moving_for += dt
+        if at_rest:
             k = dt / (cfg.bias_time_constant + dt)
             self.bias += k * (gyro - self.bias)
             self._align_tilt(accel, first=not self._aligned)
@@ -149,7 +158,7 @@ class AttitudeEstimator:
                 # One reset per collision, at its first accepted sample: the front legs
                 # have barely compressed then. Repeated resets while they compress would
                 # walk the estimate by up to reset_window every sample.
-                reset = self.reset_pitch(kinematic_pitch)
+                reset = self.reset_pitch(kinematic_pitch, gain=self._impact_gain())
                 self._impact_reset_done = reset
 
         rate = quat.paper_pitch_rate(self.q, omega) if reset else rate_now
@@ -165,13 +174,29 @@ class AttitudeEstimator:
         return AttitudeEstimate(self.q.copy(), quat.paper_pitch(self.q), rate, self._accel_f,
                                 self.bias.copy(), at_rest, reset, v, v_sigma)
 
-    def reset_pitch(self, alpha: float, window: float | None = None) -> bool:
-        """Rotate the estimate about world y so that its pitch becomes alpha (roll, yaw kept), unless
-        alpha is farther than window (default reset_window) from the estimate."""
+    def _impact_gain(self) -> float:
+        """Weight of a collision's kinematic pitch: sigma_gyro^2 / (sigma_gyro^2 + sigma_kin^2).
+
+        sigma_gyro grows from the last rest with the data sheet's white noise and the bias left after
+        learning it at rest; without the robot's figures the reset is taken whole.
+        """
+        p = self.robot
+        if p is None:
+            return 1.0
+        t = self._moving_for
+        bias = p.gyro_bias_sigma * math.exp(-self._rested_for / self.cfg.bias_time_constant) \
+            + p.gyro_bias_walk * math.sqrt(t)
+        sigma = p.gyro_noise_density * math.sqrt(t / 2.0) + bias * t
+        return sigma * sigma / (sigma * sigma + self.cfg.impact_pitch_sigma ** 2)
+
+    def reset_pitch(self, alpha: float, window: float | None = None, gain: float = 1.0) -> bool:
+        """Rotate the estimate about world y so that its pitch moves gain of the way to alpha (roll, yaw
+        kept), unless alpha is farther than window (default reset_window) from the estimate."""
         delta = alpha - quat.paper_pitch(self.q)
         delta = math.atan2(math.sin(delta), math.cos(delta))
         if abs(delta) > (self.cfg.reset_window if window is None else window):
             return False
+        delta *= gain
         # alpha is counter-clockwise in the x-z plane, i.e. about world -y.
         self.q = quat.normalized(quat.multiply(quat.from_axis_angle(-WORLD_Y, delta), self.q))
         self.resets += 1

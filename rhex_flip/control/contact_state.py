@@ -18,9 +18,11 @@ chain COM - body - hip - leg - round toe on the ground (docs/CONVENTIONS.md,
 v_b is the accelerometer integrated from rest (InertialVelocity), the hip
 height that of the tail corner on the ground. The speed's 1-sigma follows
 from the sensors: the velocity's sigma, the gyro's white noise and the
-encoders' quantisation. The rear toe is stuck while its speed stays within
+encoders' quantisation. The rear toe is stuck once its speed stays within
 stick_sigmas of zero for debounce samples, and slides again once it leaves
-that band for as long: no per-surface threshold.
+that band for as long; a stick reached with only the rear legs down is
+latched against the stick-slip chatter that follows (the paper's latch):
+no per-surface threshold.
 """
 from __future__ import annotations
 
@@ -62,9 +64,12 @@ class ContactConfig:
     method: str = "kinematic"         # "kinematic" (toe speed from the chain) or "acceleration" (paper Sec. V-C)
     contact_tolerance: float = 0.02   # [m] a rigid toe this close to the ground counts as touching
     stick_sigmas: float = 3.0         # [-] kinematic: |toe speed| within this many sigma of zero is at rest
-    debounce: int = 5                 # [samples] kinematic: consecutive samples to switch stuck <-> sliding:
-    #   a stick counts once it has lasted 10 ms, five control periods: the stuck-toe model's torques act
-    #   a period later and a shorter stop is over before they can use it (measured: docs/MEASUREMENTS.md)
+    debounce: int = 5                 # [samples] kinematic: consecutive samples at rest to switch to stuck, and
+    #   sliding to switch back: a contact state counts once it has lasted 10 ms (five control periods; the
+    #   model chosen acts a period later; chosen by measurement, docs/MEASUREMENTS.md)
+    latched_debounce: int = 12        # [samples] kinematic: sliding samples to leave a stick reached with only the
+    #   rear legs down: 24 ms, one period of a toe (leg_mass / 3) on its leg spring, 2 pi sqrt(m / k) = 23.5 ms,
+    #   the cycle of the loaded leg's stick-slip chatter (paper Sec. V-C)
     arming_pitch: float = 0.35        # [rad] acceleration: armed beyond this pitch (front, middle legs off)
     alpha_dd_jump: float = 5.0        # [rad/s^2] acceleration: pitch acceleration rise that marks the stick
 
@@ -111,11 +116,12 @@ class ToeContactDetector:
         self.robot, self.cfg = robot, config
         self.acceleration = AccelerationStiction(AccelerationConfig(config.arming_pitch, config.alpha_dd_jump))
         self.stuck = False
+        self.latched = False   # kinematic: stuck with only the rear legs down (the paper's latch, Sec. V-C)
         self._run = 0   # kinematic: consecutive samples contradicting the present state
         self._last_speed = None
 
     def reset(self) -> None:
-        self.stuck, self._run, self._last_speed = False, 0, None
+        self.stuck, self.latched, self._run, self._last_speed = False, False, 0, None
         self.acceleration.reset()
 
     def contacts(self, pitch: float, hip_angle6) -> np.ndarray:
@@ -148,23 +154,33 @@ class ToeContactDetector:
             stuck, evidence, armed = self.acceleration.update(pitch, pitch_rate, pitch_acceleration, contact)
             self.stuck, threshold = stuck, cfg.alpha_dd_jump
         else:
-            evidence, armed = self._kinematic(known[0], speed[0], sigma[0])
+            evidence, armed = self._kinematic(known[0], speed[0], sigma[0], rear_alone=not contact[1:].any())
             threshold = cfg.stick_sigmas
         nan = np.full(LEGS, np.nan)
         return ToeContactEstimate(contact, self.stuck, np.where(known, speed, nan), np.where(known, sigma, nan),
                                   np.where(known, compression, nan), float(evidence), threshold, armed)
 
-    def _kinematic(self, known: bool, speed: float, sigma: float) -> tuple[float, bool]:
-        """Debounced: stuck once the rear toe's speed stayed within stick_sigmas of zero, sliding once outside."""
+    def _kinematic(self, known: bool, speed: float, sigma: float, rear_alone: bool) -> tuple[float, bool]:
+        """Debounced: stuck once the rear toe's speed stayed within stick_sigmas of zero, sliding once outside.
+
+        A stick reached with only the rear legs down is latched, as the paper latches its detector for
+        the rest of the thrust: the loaded compliant leg then stick-slips (Sec. V-C), and a slip counts
+        only once it outlasts latched_debounce samples.
+        """
+        cfg = self.cfg
         if not known:
-            self.stuck, self._run = False, 0
+            self.stuck, self.latched, self._run = False, False, 0
             return 0.0, False
+        if not rear_alone:
+            self.latched = False
         evidence = abs(speed) / sigma
-        at_rest = evidence <= self.cfg.stick_sigmas
+        at_rest = evidence <= cfg.stick_sigmas
         if at_rest != self.stuck:
             self._run += 1
-            if self._run >= self.cfg.debounce:
+            needed = cfg.latched_debounce if (self.latched and not at_rest) else cfg.debounce
+            if self._run >= needed:
                 self.stuck, self._run = at_rest, 0
+                self.latched = self.stuck and rear_alone
         else:
             self._run = 0
         return evidence, True

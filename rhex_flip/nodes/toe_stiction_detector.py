@@ -39,6 +39,9 @@ class ToeStictionDetectorNode(Node):
                                  "[-] kinematic: a toe speed within this many sigma of zero is at rest", 0.5, 10.0),
             debounce=declare(self, "stick_debounce", d.debounce,
                              "[samples] kinematic: consecutive samples to switch stuck <-> sliding", 1, 50),
+            latched_debounce=declare(self, "latched_debounce", d.latched_debounce,
+                                     "[samples] kinematic: sliding samples that end a stick reached with only the "
+                                     "rear legs down (the loaded leg's stick-slip chatter is shorter)", 1, 200),
             arming_pitch=declare(self, "arming_pitch", d.arming_pitch,
                                  "[rad] acceleration: armed beyond this pitch", 0.0, 1.5),
             alpha_dd_jump=declare(self, "alpha_dd_jump", d.alpha_dd_jump,

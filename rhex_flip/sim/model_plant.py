@@ -254,8 +254,11 @@ class ModelPlant:
         p, st = self.plant_robot, self.s
         hip_z = st.z + np.asarray(p.leg_offsets) * math.sin(st.a)
         g_old = kin.toe_angles(a0, st.phi)
+        st.contact &= (hip_z > 0.0) & (hip_z < p.l)     # a hip out of a leg's reach lifts it off (eq. 2)
+        if not st.contact[0]:
+            st.stuck = False
         for i in np.flatnonzero(st.contact):
-            s = min(max(hip_z[i] / p.l, 0.0), 1.0)
+            s = hip_z[i] / p.l
             g = math.asin(s) if g_old[i] <= math.pi / 2 else math.pi - math.asin(s)
             phi = float(kin.hip_angles(st.a, g))
             st.phid[i] = float(kin.wrap(phi - st.phi[i])) / h
