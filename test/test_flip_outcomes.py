@@ -21,7 +21,7 @@ from rhex_flip.trial import metrics
 R = load_robot()
 SP = load_sim_params()
 SEEDS = (1, 2, 3, 4, 5)
-TAIL_DOWN = 0.010   # [m] the tail corner may rise this much during a thrust and still count as down
+TAIL_DOWN = metrics.TAIL_DOWN   # [m] the tail corner may rise this much during a thrust and still count as down
 
 
 @functools.lru_cache(maxsize=None)
@@ -96,7 +96,7 @@ def test_linoleum_scaled_pumps_energy():
 
 def test_open_loop_never_flips_on_linoleum():
     """Paper Sec. V-F: the first-generation controller, tuned for as much thrust as possible with the
-    tail on the ground, never flips RHex 1.5 (max pitch ~0.75 rad)."""
+    tail on the ground (bench.open_loop_tuning), never flips RHex 1.5 (paper: max pitch ~0.75 rad)."""
     runs = logs("linoleum", "open_loop")
     assert not any(lg.flipped for lg in runs), [outcome(lg) for lg in runs]
     assert max(tail_lift(lg) for lg in runs) <= TAIL_DOWN, [outcome(lg) for lg in runs]

@@ -156,3 +156,30 @@ def test_table_only_rewrites_the_same_table_from_trials_jsonl(swept, tmp_path):
     table = [line for line in (copy / "sweep.md").read_text().splitlines() if line.startswith("|")]
     assert table == [line for line in (out / "sweep.md").read_text().splitlines() if line.startswith("|")]
     assert sweep.main(["--table-only", "--out", str(tmp_path / "nothing")]) == 2
+
+
+def test_param_reaches_the_cores_in_both_kinds_of_trial(tmp_path):
+    """--param: the paper's acceleration detector switches before the true stick, the kinematic one after it,
+    whether the parameter goes to the ROS node or to the closed loop's core."""
+    delays = {}
+    for kind in ("ros", "closed-loop"):
+        for method in ("kinematic", "acceleration"):
+            out = tmp_path / f"{kind}_{method}"
+            assert sweep.main(["--seeds", "1", "--scenarios", "linoleum", "--trial", kind, "--jobs", "1",
+                               "--param", f"toe_stiction_detector:stiction_method={method}",
+                               "--out", str(out)]) == 0
+            (rec,) = records(out)
+            assert rec["params"] == [f"toe_stiction_detector:stiction_method={method}"]
+            assert f"`toe_stiction_detector:stiction_method={method}`" in (out / "sweep.md").read_text()
+            delays[kind, method] = rec["stick_delay"]
+    for kind in ("ros", "closed-loop"):
+        assert delays[kind, "acceleration"] < 0.0 <= delays[kind, "kinematic"], delays
+
+
+def test_params_are_checked_before_any_trial_runs(tmp_path):
+    out = str(tmp_path / "x")
+    assert sweep.main(["--scenarios", "linoleum", "--param", "stick_debounce=6", "--out", out]) == 2
+    assert sweep.main(["--scenarios", "linoleum", "--param", "moon:stick_debounce=6", "--out", out]) == 2
+    assert sweep.main(["--scenarios", "linoleum", "--trial", "closed-loop",
+                       "--param", "duty_mapper:watchdog_timeout=0.1", "--out", out]) == 2
+    assert not (tmp_path / "x").exists()

@@ -17,19 +17,14 @@ from .flip_machine import Measurement, Phase, ThrustCommand
 
 @dataclass(frozen=True)
 class SweepConfig:
-    speed: float = 12.0    # [rad/s] sweep rate of the leg angle (toes pushed backward: phi decreasing)
+    """One sweep for every thrust; the defaults are the choice of bench.open_loop_tuning (the paper's rule)."""
+    speed: float = 40.0    # [rad/s] sweep rate of the leg angle (toes pushed backward: phi decreasing)
     angle: float = 2.5     # [rad] sweep length, after which the reference holds
     kp: float = 20.0       # [N m/rad] per motor
     kd: float = 0.5        # [N m s/rad] per motor
     pair_speed_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)  # [-] per pair (rear, middle, front)
     #   factor on speed and angle (the sweep lasts angle/speed for every pair)
-    pair_gain_scale: tuple[float, float, float] = (0.05, 1.0, 1.0)  # [-] per pair factor on kp and kd.
-    #   The rear hips sit 6 cm from the tail: a stiff rear sweep pushes the tail off the ground
-    #   (measured on linoleum: tail corner up 70-85 mm with 1.0). Nearly passive rear legs keep it
-    #   down (< 1 mm), and the front and middle sweeps can then be fast. Hand-tuned as the paper's
-    #   (Sec. V-F, "as much thrust as possible while keeping the tail on the ground"), 2 seeds each:
-    #   speed 6 / angle 2 / rear 1.0: 0.35 rad, tail 73 mm; 12 / 2 / 0.1: 0.80 rad, 21 mm;
-    #   12 / 2.5 / 0.05: 0.75 rad, 0 mm; 16 / 2.5 / 0.05: 0.88 rad, 0 mm (never flips either).
+    pair_gain_scale: tuple[float, float, float] = (0.05, 1.0, 1.0)  # [-] per pair factor on kp and kd
 
 
 class OpenLoopSweep:

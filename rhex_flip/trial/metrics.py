@@ -18,6 +18,8 @@ from rhex_flip.model.params import RobotParams
 
 FLIPPED, IDLE = Phase.FLIPPED, Phase.IDLE
 STUCK_MODEL = MODEL_CODE[Contact.STUCK_REAR]   # HipTorque.contact_model of the stuck-toe model
+TAIL_DOWN = 0.010             # [m] a tail corner up no more than this during the thrusts counts as down (the
+#   bound the results hold the paper's "the tail remains in contact" to: a tenth of the body height 2h)
 STICK_RUN = 3                 # [samples] a true stick must last this long (the sim's stuck flag flickers)
 
 
@@ -81,7 +83,7 @@ def stick_delay(t, phase, thrusts, middle_contact, rear_stuck, stuck_model) -> f
     switch = np.flatnonzero(first & model & (np.arange(len(t)) >= est_slide[0]))
     if true is None or switch.size == 0:
         return None
-    return float(t[switch[0]] - t[true])
+    return round(float(t[switch[0]] - t[true]), 6)   # to the microsecond: stamps are whole samples apart
 
 
 def thrust_summaries(phase, thrusts, pitch, energy) -> list[dict]:

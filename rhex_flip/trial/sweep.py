@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rhex_flip.model.params import ParameterError, load_surface
+from rhex_flip.trial import metrics, param_overrides
 
 CONTROLLERS = ("model_based", "open_loop")
 PLANTS = ("mujoco", "model")
@@ -103,7 +104,7 @@ class Scenario:
 
 # -- worker processes ---------------------------------------------------------------------------------
 def closed_loop_trial(surface: str, controller: str, seed: int, plant: str, sim_params: str | None,
-                      sim_timeout: float | None) -> dict:
+                      sim_timeout: float | None, params=()) -> dict:
     """One trial of the controller cores against a plant without ROS; the record's fields as run_trial's."""
     from rhex_flip.model.params import load_robot
     from rhex_flip.sim.closed_loop import run_flip
@@ -111,12 +112,12 @@ def closed_loop_trial(surface: str, controller: str, seed: int, plant: str, sim_
     from rhex_flip.trial import metrics
     robot, t0 = load_robot(), time.monotonic()
     log = run_flip(robot, load_surface(surface), load_sim_params(sim_params), controller=controller, seed=seed,
-                   t_max=1.0 + (sim_timeout or 12.0), plant=plant)
+                   t_max=1.0 + (sim_timeout or 12.0), plant=plant, **param_overrides.closed_loop_kwargs(params))
     return {**metrics.log_figures(robot, log), "wall_time": time.monotonic() - t0}
 
 
 def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_timeout: float | None, log: str,
-            sim_params: str | None = None):
+            sim_params: str | None = None, params=()):
     """Worker process: its own ROS domain, then trials from `tasks` until None.
 
     The nodes' console output goes to the worker's log file, not over the progress bar.
@@ -136,15 +137,18 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
         surface, controller, seed, bag, fault, plant, kind = task
         record = {"scenario": Scenario(surface, controller, fault, plant).name, "surface": surface,
                   "controller": controller, "plant": plant, "trial": kind, "seed": seed, "worker": index,
-                  "domain_id": domain_id, "sim_params": sim_params, "fault": fault}
+                  "domain_id": domain_id, "sim_params": sim_params, "fault": fault,
+                  "params": [p.text for p in params]}
         t0 = time.monotonic()
         try:
             if kind == "closed-loop":
-                record.update(closed_loop_trial(surface, controller, seed, plant, sim_params, sim_timeout))
+                record.update(closed_loop_trial(surface, controller, seed, plant, sim_params, sim_timeout, params))
             else:
+                overrides = param_overrides.ros_overrides(params)
+                if fault:
+                    overrides.setdefault("rhex_sim", {}).update(FAULTS[fault])
                 opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True,
-                                    sim_params_file=sim_params,
-                                    overrides={"rhex_sim": dict(FAULTS[fault])} if fault else {})
+                                    sim_params_file=sim_params, overrides=overrides)
                 if sim_timeout:
                     opts.sim_timeout = sim_timeout
                 record.update(run_trial(opts).as_dict())
@@ -201,10 +205,11 @@ def _outcome(r: dict) -> str:
 
 def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int = 2, domain_base: int | None = None,
               keep_bags: bool = False, sim_timeout: float | None = None, progress: Progress | None = None,
-              sim_params: str | None = None, trial: str = "ros") -> list[dict]:
+              sim_params: str | None = None, trial: str = "ros", params=()) -> list[dict]:
     """Run every (scenario, seed) trial in `jobs` spawned worker processes; returns the per-trial records.
 
-    trial: "ros" or "closed-loop"; model-plant scenarios always run closed-loop."""
+    trial: "ros" or "closed-loop"; model-plant scenarios always run closed-loop. params: ParamOverrides
+    set in every trial."""
     out.mkdir(parents=True, exist_ok=True)
     bags = out / "bags"
     tasks = [(sc.surface, sc.controller, seed, str(bags / f"{_file_name(sc.name)}_s{seed}"), sc.fault, sc.plant,
@@ -225,7 +230,7 @@ def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int 
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     workers = [ctx.Process(target=_worker, args=(i, domain_base + i, task_q, result_q, keep_bags, sim_timeout,
-                                                 str(logs / f"worker_{i}.log"), sim_params),
+                                                 str(logs / f"worker_{i}.log"), sim_params, tuple(params)),
                            name=f"flip_sweep_worker_{i}", daemon=True) for i in range(jobs)]
     for w in workers:
         w.start()
@@ -267,7 +272,7 @@ def _mean_std(values) -> tuple[float | None, float | None]:
     return statistics.fmean(values), (statistics.pstdev(values) if len(values) > 1 else 0.0)
 
 
-TAIL_DOWN = 0.010                 # [m] a tail corner up no more than this during the thrusts counts as down
+TAIL_DOWN = metrics.TAIL_DOWN
 STICK_WINDOW = (0.0, 0.030)       # [s] a switch this long after the true stick counts as on time
 SHOWN_THRUSTS = 4                 # apex and energy columns for thrusts 1..this
 
@@ -385,7 +390,7 @@ def _per_thrust(r, q, digits) -> str:
 
 
 def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs: int | None = None,
-             sim_params: str | None = None) -> str:
+             sim_params: str | None = None, params=()) -> str:
     head = ("| scenario | mu_t | trials | success | 1 thrust, tail down | thrusts (mode, range) "
             "| tail lift [mm]: median (max), down | stick delay [ms]: median (range), on time "
             "| apex per thrust [rad] | peak energy per thrust [J] | max pitch [rad] | flip time [s] "
@@ -415,6 +420,8 @@ def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs
              "up to FLIPPED, over all trials."]
     if sim_params:
         notes.append(f"Simulated plant with --sim-params {sim_params} (the controller keeps its surface values).")
+    if params:
+        notes.append("Parameters set in every trial: " + ", ".join(f"`{t}`" for t in params) + ".")
     used = [r["fault"] for r in rows if r.get("fault")]
     if used:
         notes.append("Faults (rhex_sim parameters, rhex_flip.trial.sweep.FAULTS): "
@@ -456,6 +463,9 @@ def parse_args(argv):
     p.set_defaults(keep_bags=False)
     p.add_argument("--sim-params", help="sim-only YAML for every trial (format of config/sim.yaml, optional "
                                         "override: for model-mismatch studies)")
+    p.add_argument("--param", action="append", default=[], metavar="NODE:NAME=VALUE",
+                   help="a node parameter for every trial (repeatable), e.g. toe_stiction_detector:stick_debounce=6; "
+                        "closed-loop trials take those with a core counterpart (trial.param_overrides)")
     p.add_argument("--table-only", action="store_true",
                    help="run nothing: rewrite sweep.md and sweep.csv of --out from its trials.jsonl")
     p.add_argument("--sim-timeout", type=float, help="[s] sim time after the goal before a trial gives up "
@@ -476,7 +486,8 @@ def table_only(out: Path | None, scenarios: list[Scenario]) -> int:
     seeds = sorted({r["seed"] for r in records})
     rows = summarise(records, order)
     write_csv(rows, out / "sweep.csv")
-    text = markdown(rows, seeds, sim_params=next((r["sim_params"] for r in records if r.get("sim_params")), None))
+    text = markdown(rows, seeds, sim_params=next((r["sim_params"] for r in records if r.get("sim_params")), None),
+                    params=next((r["params"] for r in records if r.get("params")), ()))
     (out / "sweep.md").write_text(text)
     print(text)
     return 0
@@ -494,6 +505,9 @@ def main(argv=None) -> int:
             scenarios = [Scenario.parse(f"{sc.name}+{f}" if f != "none" else sc.name)
                          for sc in scenarios for f in faults]
         seeds = parse_seeds(args)
+        params = [param_overrides.ParamOverride.parse(t) for t in args.param]
+        if args.trial == "closed-loop" or any(sc.plant == "model" for sc in scenarios):
+            param_overrides.check_closed_loop(params)
     except (ValueError, ParameterError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)
         return 2
@@ -513,14 +527,14 @@ def main(argv=None) -> int:
     try:
         records = run_sweep(scenarios, seeds, out, args.jobs, args.domain_base, args.keep_bags, args.sim_timeout,
                             Progress(total), str(Path(args.sim_params).resolve()) if args.sim_params else None,
-                            args.trial)
+                            args.trial, params)
     except (FileExistsError, RuntimeError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)
         return 2
     wall = time.monotonic() - t0
     rows = summarise(records, scenarios)
     write_csv(rows, out / "sweep.csv")
-    text = markdown(rows, seeds, wall, args.jobs, args.sim_params)
+    text = markdown(rows, seeds, wall, args.jobs, args.sim_params, [p.text for p in params])
     (out / "sweep.md").write_text(text)
     print(text)
     print(f"wrote {out / 'sweep.md'}, {out / 'sweep.csv'}, {out / 'trials.jsonl'}", file=sys.stderr)
