@@ -143,3 +143,17 @@ def test_imu_drops_are_seeded_and_the_simulator_does_not_wait_for_them(tmp_path)
         assert set(imu) <= set(duty)    # ... and every sample it saw is answered
         runs.append((sorted(dropped)[:50], s.max_pitch, s.thrusts))
     assert runs[0] == runs[1]  # same seed: the same samples dropped, the same trial
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "measured (flip_sweep --seeds 20, carpet+battery_21V): 0/20 flip; mean apex 0.77 rad (13.4 J) on the "
+    "first thrust, 0.72-0.79 rad on the next (2-4 thrusts): the pumping does not raise it. With the tail held "
+    "down, the rear pair alone may push only 3-4 N m while its toe slides (more would unload the tail, 0.06 m "
+    "behind its hip) and its stall torque once stuck (9.4 N m at 21 V, 10.5 at 23.5 V) cannot lift the body "
+    "past ~0.8 rad. Before the contact-state work the same fault flipped, with the tail ~8 cm up"))
+def test_carpet_flips_on_a_21_volt_battery(tmp_path):
+    """Reliability target: the battery sagging from 23.5 to 21 V at the goal still flips carpet."""
+    runs = [run_trial(TrialOptions(surface="carpet", seed=seed, single_process=True, bag=str(tmp_path / f"s{seed}"),
+                                   after_flip=0.3, overrides={"rhex_sim": dict(sweep.FAULTS["battery_21V"])}))
+            for seed in (1, 2)]
+    assert all(s.success for s in runs), [s.message for s in runs]

@@ -168,25 +168,29 @@ class AttitudeEstimator:
             self._accel_f += a * (raw - self._accel_f)
         self._prev_rate = rate
         if self.velocity is not None:
-            v, v_sigma = self.velocity.update(self.q, accel, dt, at_rest)
+            v, v_sigma = self.velocity.update(self.q, accel, dt, at_rest, self.attitude_sigma())
         else:
             v, v_sigma = np.full(3, np.nan), math.nan
         return AttitudeEstimate(self.q.copy(), quat.paper_pitch(self.q), rate, self._accel_f,
                                 self.bias.copy(), at_rest, reset, v, v_sigma)
 
-    def _impact_gain(self) -> float:
-        """Weight of a collision's kinematic pitch: sigma_gyro^2 / (sigma_gyro^2 + sigma_kin^2).
-
-        sigma_gyro grows from the last rest with the data sheet's white noise and the bias left after
-        learning it at rest; without the robot's figures the reset is taken whole.
-        """
+    def attitude_sigma(self) -> float:
+        """[rad] 1-sigma of the integrated attitude since the last rest: the data sheet's white noise and
+        the gyro bias left after learning it at rest (nan without the robot's figures)."""
         p = self.robot
         if p is None:
-            return 1.0
+            return math.nan
         t = self._moving_for
         bias = p.gyro_bias_sigma * math.exp(-self._rested_for / self.cfg.bias_time_constant) \
             + p.gyro_bias_walk * math.sqrt(t)
-        sigma = p.gyro_noise_density * math.sqrt(t / 2.0) + bias * t
+        return p.gyro_noise_density * math.sqrt(t / 2.0) + bias * t
+
+    def _impact_gain(self) -> float:
+        """Weight of a collision's kinematic pitch: sigma_gyro^2 / (sigma_gyro^2 + sigma_kin^2); without the
+        robot's figures the reset is taken whole."""
+        sigma = self.attitude_sigma()
+        if not math.isfinite(sigma):
+            return 1.0
         return sigma * sigma / (sigma * sigma + self.cfg.impact_pitch_sigma ** 2)
 
     def reset_pitch(self, alpha: float, window: float | None = None, gain: float = 1.0) -> bool:

@@ -47,8 +47,10 @@ class InertialVelocity:
         self.velocity[:] = 0.0
         self.moving_for, self._bias_like, self._attitude_sigma = 0.0, 0.0, 0.0
 
-    def update(self, q, specific_force, dt: float, at_rest: bool) -> tuple[np.ndarray, float]:
-        """One sample: attitude q (base_link -> world), specific force [m/s^2] in base_link."""
+    def update(self, q, specific_force, dt: float, at_rest: bool,
+               attitude_sigma: float | None = None) -> tuple[np.ndarray, float]:
+        """One sample: attitude q (base_link -> world), specific force [m/s^2] in base_link, and the
+        attitude's 1-sigma [rad] from its estimator (None: the gyro's white noise and bias walk alone)."""
         f_world = quat.rotate(q, specific_force)
         if at_rest:
             k = dt / (REST_FILTER_TIME + dt)
@@ -62,7 +64,10 @@ class InertialVelocity:
         self.moving_for += dt
         t = self.moving_for
         turned = _angle_between(self._q_rest, q) if self._q_rest is not None else 0.0
-        self._attitude_sigma = p.gyro_noise_density * math.sqrt(t / 2.0) + p.gyro_bias_walk * t
+        if attitude_sigma is not None and math.isfinite(attitude_sigma):
+            self._attitude_sigma = attitude_sigma
+        else:
+            self._attitude_sigma = p.gyro_noise_density * math.sqrt(t / 2.0) + p.gyro_bias_walk * t
         self._bias_like += (p.accel_bias_sigma * turned + GRAVITY * self._attitude_sigma) * dt
         drift = p.accel_bias_walk * t ** 1.5 / math.sqrt(3.0)
         self.sigma = math.hypot(p.accel_noise_density * math.sqrt(t / 2.0), self._bias_like + drift)

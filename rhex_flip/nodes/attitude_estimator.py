@@ -41,6 +41,14 @@ class AttitudeEstimatorNode(Node):
             reset_window=declare(self, "reset_window", d.reset_window,
                                  "[rad] kinematic pitch farther than this from the estimate is refused", 0.0, 1.0),
             reset_hold=declare(self, "reset_hold", d.reset_hold, "[s] resets allowed this long after an impact", 0.0, 1.0),
+            falling_rate=declare(self, "falling_rate", d.falling_rate,
+                                 "[rad/s] pitch rate below which the body is falling (before a collision)", -20.0, 0.0),
+            impact_window=declare(self, "impact_window", d.impact_window,
+                                  "[s] how recent the fall must be for an accelerometer spike to be a collision",
+                                  0.0, 1.0),
+            impact_pitch_sigma=declare(self, "impact_pitch_sigma", d.impact_pitch_sigma,
+                                       "[rad] 1-sigma of the kinematic pitch at a collision (weights the reset)",
+                                       1e-6, 1.0),
         )
         self.gyro_noise = self.robot.gyro_noise_density   # for the published covariances (robot.yaml)
         self.frame = declare(self, "world_frame", "odom", "frame of the published orientation")
