@@ -12,7 +12,9 @@ os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
 
 # Tests get domains 110-229 (FastDDS's ports allow up to 232); flip_sweep's
 # workers use 0-101, so a sweep test's workers never meet another test's nodes.
-TEST_DOMAINS = range(110, 230)
+# RHEX_TEST_DOMAINS=LO-HI narrows the range, e.g. for two test runs side by side.
+_lo, _hi = (int(x) for x in os.environ.get("RHEX_TEST_DOMAINS", "110-229").split("-"))
+TEST_DOMAINS = range(_lo, _hi + 1)
 _next = itertools.count(os.getpid())
 
 
