@@ -1,5 +1,6 @@
 """ament_python build of rhex_flip: the package, its executables and config/."""
 import os
+import runpy
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -16,24 +17,8 @@ def config_files():
     return sorted(out.items())
 
 
-# Each node and tool: executable name -> module:function.
-EXECUTABLES = {
-    "rhex_sim": "rhex_flip.nodes.rhex_sim:main",
-    "attitude_estimator": "rhex_flip.nodes.attitude_estimator:main",
-    "toe_stiction_detector": "rhex_flip.nodes.toe_stiction_detector:main",
-    "thrust_optimizer": "rhex_flip.nodes.thrust_optimizer:main",
-    "duty_mapper": "rhex_flip.nodes.duty_mapper:main",
-    "flip_controller": "rhex_flip.nodes.flip_controller:main",
-    "flip_trial": "rhex_flip.trial.flip_trial:main",
-    "flip_record": "rhex_flip.trial.recorder:main",
-    "flip_report": "rhex_flip.trial.report:main",
-    "flip_model_fit": "rhex_flip.trial.model_fit:main",
-    "flip_sweep": "rhex_flip.trial.sweep:main",
-    "model_bench": "rhex_flip.bench.model_bench:main",
-    "sim_bench": "rhex_flip.bench.sim_bench:main",
-    "latency_bench": "rhex_flip.bench.latency_bench:main",
-    "open_loop_tuning": "rhex_flip.bench.open_loop_tuning:main",
-}
+# Each node and tool: executable name -> module:function (the suite's catalogue, rhex_flip/suite.py).
+EXECUTABLES = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), PACKAGE, "suite.py"))["EXECUTABLES"]
 
 setup(
     name=PACKAGE,

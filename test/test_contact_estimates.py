@@ -11,7 +11,7 @@ import pytest
 
 from rhex_flip.control.flip_machine import THRUST_PHASES
 from rhex_flip.model.params import load_robot, load_surface
-from rhex_flip.sim.closed_loop import run_flip
+from rhex_flip.closed_loop import run_flip
 from rhex_flip.sim.sim_params import load_sim_params
 
 ROBOT = load_robot()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from rhex_flip.model.params import load_robot, load_surface
-from rhex_flip.sim.closed_loop import run_flip
+from rhex_flip.closed_loop import run_flip
 from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.sim.simulator import Pose
 from rhex_flip.trial import metrics

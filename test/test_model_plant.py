@@ -77,7 +77,7 @@ def test_a_toe_that_would_pull_lifts_off():
 def test_the_rear_toe_sticks_and_the_model_flips_linoleum_in_one_thrust():
     """Paper Sec. VI-D (Fig. 10): the model, under the same controller cores, flips linoleum in one thrust
     with the tail down; the rear toe sticks on the way (from its true velocity)."""
-    from rhex_flip.sim.closed_loop import run_flip
+    from rhex_flip.closed_loop import run_flip
     from rhex_flip.trial import metrics
     lg = run_flip(load_robot(), LINO, load_sim_params(), seed=1, t_max=5.0, plant="model")
     assert lg.flipped and lg.thrusts == 1, lg.message

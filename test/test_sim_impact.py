@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from rhex_flip.model.kinematics import wrap
 from rhex_flip.model.motor import duty_from_torque
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim import Pose, Simulator, load_sim_params
@@ -24,7 +25,7 @@ PARAMS = load_sim_params()
 
 def hold(sample, target, kp=20.0, kd=0.5):
     """The paper's local PD loops on the hips, through the inverse motor model (17)."""
-    tau = kp * physical.wrap_angle(target - sample.hip_angle) - kd * sample.hip_velocity
+    tau = kp * wrap(target - sample.hip_angle) - kd * sample.hip_velocity
     return np.clip(duty_from_torque(ROBOT, tau, sample.hip_velocity, PARAMS.battery_voltage), -1.0, 1.0)
 
 

@@ -5,6 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from rhex_flip.model.kinematics import wrap
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim import Pose, Simulator, load_sim_params
 from rhex_flip.sim import physical
@@ -97,7 +98,7 @@ def test_upside_down_at_rest_lies_on_its_contact_face(sim):
 
 def test_start_pose_toes_are_ahead_of_the_hips():
     phi = physical.default_hip_angles(ROBOT)
-    gamma = physical.wrap_angle(1.5 * math.pi - phi)  # CONVENTIONS, alpha = 0
+    gamma = wrap(1.5 * math.pi - phi)  # CONVENTIONS, alpha = 0
     assert np.all((gamma > 0) & (gamma < math.pi / 2))
 
 
@@ -127,7 +128,7 @@ def test_positive_duty_turns_the_leg_counter_clockwise_in_the_plane(sim):
     toe = d.site_xpos[m.site("toe_front_left").id]
     # from straight down, counter-clockwise (x right, z up) moves the toe forward (+x)
     assert toe[0] - hip[0] > 0.0
-    assert physical.wrap_angle(s.hip_angle[4] - math.pi) > 0.0   # phi grew past pi (wrapped to -pi..)
+    assert wrap(s.hip_angle[4] - math.pi) > 0.0   # phi grew past pi (wrapped to -pi..)
 
 
 def test_straight_leg_reaches_l():

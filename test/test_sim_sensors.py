@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from rhex_flip.model.kinematics import wrap
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim import Pose, Simulator, load_sim_params
-from rhex_flip.sim import physical
 
 ROBOT = load_robot()
 SURFACE = load_surface("linoleum")
@@ -107,12 +107,12 @@ def test_encoders_quantize_the_hip_angle_to_counts_of_the_motor_shaft():
     for _ in range(60):
         sim.step(np.full(6, 0.4))
         s = sim.sample()
-        err = physical.wrap_angle(s.truth.hip_angle - s.hip_angle)
+        err = wrap(s.truth.hip_angle - s.hip_angle)
         assert np.all((err >= -1e-9) & (err < res + 1e-9))       # floor of the count
         counts = np.round(s.hip_angle / res)
         np.testing.assert_allclose(s.hip_angle, counts * res, atol=1e-9)
         if prev is not None:
-            step = physical.wrap_angle(s.hip_angle - prev)
+            step = wrap(s.hip_angle - prev)
             np.testing.assert_allclose(s.hip_velocity, step / DT, atol=1e-6)
         prev = s.hip_angle
     assert np.all(np.abs(s.hip_velocity - s.truth.hip_velocity) < 2 * res / DT + 0.5)

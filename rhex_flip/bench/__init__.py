@@ -1,1 +1,1 @@
-"""Benchmarks and scenario generators of the pure core (commands, not tests)."""
+"""Benchmarks and tuning tools (commands that print their figures, not tests), with their scenario generators."""

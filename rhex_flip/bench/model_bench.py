@@ -1,11 +1,12 @@
-"""Per-call cost of the controller's core: full cycle, and the LP by each of the three solvers.
+"""Per-call cost of the controller's core: the thrust policy's cycle as the node runs it, and the LP by each solver.
 
 Run: ``python -m rhex_flip.bench.model_bench [--problems N] [--repeat K] [--seed S]``.
 On one set of random operating-region states (rhex_flip.bench.operating_region,
 half with sliding toes, half with the rear toe stuck; some have no allowed
-torque) it prints median and p99 microseconds per call of
-maximal_thrust (model assembly + LP), and of solve() by "geometric", "osqp"
-and "highs" on the same LPs, and the OSQP/geometric speed ratio. Targets:
+torque) it prints median and p99 microseconds per call of MaxThrust.thrust
+(the contact model, T(q) with both tail rows, and the LP: what
+thrust_optimizer runs each cycle), and of solve() by "geometric", "osqp" and
+"highs" on the same LPs, and the OSQP/geometric speed ratio. Targets:
 geometric median <= 30 us and >= 20x faster than OSQP; full cycle median
 <= 150 us, p99 <= 400 us. A third column, the p99 of each problem's fastest
 of its repeated calls, separates the computation from preemption by other
@@ -18,7 +19,8 @@ import time
 
 import numpy as np
 
-from rhex_flip.model.cycle import maximal_thrust
+from rhex_flip.control.flip_machine import Phase
+from rhex_flip.control.max_thrust import MaxThrust, contact_model
 from rhex_flip.model.dynamics import Contact
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.model.thrust_lp import METHODS, solve
@@ -41,16 +43,18 @@ def _times(fn, args_list, repeat: int) -> np.ndarray:
 def run(problems: int = 1000, repeat: int = 5, seed: int = 0, surface: str = "linoleum") -> dict:
     """Benchmark figures: {name: (median_us, p99_us, p99_us of per-problem best)} plus 'osqp/geometric'."""
     robot, surf = load_robot(), load_surface(surface)
+    policy = MaxThrust(robot, surf)
     rng = np.random.default_rng(seed)
     cases = []
     for i in range(problems):
-        contact = Contact.SLIDING if i % 2 == 0 else Contact.STUCK_REAR
-        cases.append((robot, surf, random_state(robot, rng, contact), contact))
-    cycles = [maximal_thrust(*c) for c in cases]
-    lps = [(c.problem,) for c in cycles if c.problem is not None]
+        st = random_state(robot, rng, Contact.SLIDING if i % 2 == 0 else Contact.STUCK_REAR)
+        cases.append((st.measurement(), st.in_contact, Phase.THRUST_I))
+    answers = [policy.thrust(*c) for c in cases]
+    lps = [(p,) for m, active, _ in cases
+           if not isinstance(p := policy.problem(m, active, contact_model(m, active)), str)]
     for args in cases[:50]:  # warm caches and lazy imports before timing
-        maximal_thrust(*args)
-    figures = {"full cycle": _times(maximal_thrust, cases, repeat)}
+        policy.thrust(*args)
+    figures = {"full cycle": _times(policy.thrust, cases, repeat)}
     for method in METHODS:
         solve(lps[0][0], method)
         figures[f"LP {method}"] = _times(lambda pr, m=method: solve(pr, m), lps, repeat if method == "geometric" else 2)
@@ -59,7 +63,7 @@ def run(problems: int = 1000, repeat: int = 5, seed: int = 0, surface: str = "li
     stats = {k: (float(np.median(t)) * 1e6, float(np.percentile(t, 99)) * 1e6,
                  float(np.percentile(t.min(axis=1), 99)) * 1e6) for k, t in figures.items()}
     stats["osqp/geometric"] = stats["LP osqp"][0] / stats["LP geometric"][0]
-    stats["n"] = (len(cases), len(lps), sum(c.ok for c in cycles))
+    stats["n"] = (len(cases), len(lps), sum(a.ok for a in answers))
     return stats
 
 

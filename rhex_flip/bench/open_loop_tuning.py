@@ -23,7 +23,7 @@ import numpy as np
 
 from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.model.params import RobotParams, load_robot, load_surface
-from rhex_flip.sim.closed_loop import run_flip
+from rhex_flip.closed_loop import run_flip
 from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.trial import metrics
 

@@ -10,13 +10,33 @@ sliding backward.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
+from rhex_flip.control.flip_machine import Measurement
 from rhex_flip.model import kinematics as kin
-from rhex_flip.model.cycle import MeasuredState
 from rhex_flip.model.dynamics import OPERATING_REGION, Contact
 from rhex_flip.model.params import RobotParams
+
+
+@dataclass(frozen=True)
+class OperatingState:
+    """A rigid-model state of the flip, per leg pair (rear, middle, front); SI units, docs/CONVENTIONS.md."""
+
+    alpha: float                 # [rad] pitch, nose-up positive
+    alpha_dot: float             # [rad/s]
+    phi: np.ndarray              # (3,) [rad] pair hip angles
+    phi_dot: np.ndarray          # (3,) [rad/s] pair hip speeds
+    v_s: float                   # [V] battery voltage
+    in_contact: np.ndarray       # (3,) bool: the pair's toe is on the ground
+    contact: Contact             # SLIDING or STUCK_REAR
+    y_t_dot: float | None = None  # [m/s] tail corner speed (SLIDING)
+
+    def measurement(self, t: float = 0.0) -> Measurement:
+        """What the thrust policy sees in this state: exact estimates, both motors of a pair alike, legs uncompressed."""
+        return Measurement(t, self.alpha, self.alpha_dot, 0.0, np.repeat(self.phi, 2), np.repeat(self.phi_dot, 2),
+                           self.v_s, self.in_contact.copy(), self.contact is Contact.STUCK_REAR, np.zeros(3))
 
 
 def contact_toe_angles(robot: RobotParams, alpha: float, rng, ahead=(True, None, None)) -> np.ndarray:
@@ -43,8 +63,8 @@ def rigid_rates(robot: RobotParams, alpha: float, alpha_dot: float, gamma) -> np
 
 
 def random_state(robot: RobotParams, rng, contact: Contact, alpha_range=(0.0, 1.4), alpha_dot_range=(0.0, 8.0),
-                 v_s_range=(20.0, 25.2), max_tries=1000) -> MeasuredState:
-    """One operating-region MeasuredState for ``contact`` (SLIDING or STUCK_REAR); flight legs get random angles."""
+                 v_s_range=(20.0, 25.2), max_tries=1000) -> OperatingState:
+    """One operating-region OperatingState for ``contact`` (SLIDING or STUCK_REAR); flight legs get random angles."""
     sl = OPERATING_REGION
     for _ in range(max_tries):
         alpha = rng.uniform(*alpha_range)
@@ -68,6 +88,6 @@ def random_state(robot: RobotParams, rng, contact: Contact, alpha_range=(0.0, 1.
         gamma = np.where(on, gamma, flight_gamma)
         phi = kin.hip_angles(alpha, gamma)
         phi_dot = np.where(on, -alpha_dot - gamma_dot, rng.uniform(-10.0, 10.0, 3))
-        return MeasuredState(alpha, alpha_dot, phi, phi_dot, rng.uniform(*v_s_range),
-                             y_t_dot=y_t_dot if contact is Contact.SLIDING else None)
+        return OperatingState(alpha, alpha_dot, phi, phi_dot, rng.uniform(*v_s_range), on, contact,
+                              y_t_dot=y_t_dot if contact is Contact.SLIDING else None)
     raise RuntimeError("no operating-region state found")  # pragma: no cover

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -144,6 +144,15 @@ class Output:
     message: str = ""
 
 
+@dataclass(frozen=True)
+class AttemptResult:
+    success: bool        # the machine reached FLIPPED
+    thrusts: int
+    max_pitch: float     # [rad]
+    message: str
+    t_start: float       # [s] when the attempt started
+
+
 @dataclass
 class _Attempt:
     t_start: float = 0.0
@@ -182,7 +191,7 @@ class FlipMachine:
     def start(self, t: float, max_thrusts: int | None = None) -> None:
         """Begin an attempt (the caller has checked the robot is upside down and at rest)."""
         if max_thrusts:
-            self.cfg = _replace(self.cfg, max_thrusts=int(max_thrusts))
+            self.cfg = replace(self.cfg, max_thrusts=int(max_thrusts))
         self.a = _Attempt(t_start=t, t_phase=t)
         self.a.pose_i = kin.hip_angles(0.0, np.full(3, self.touch_gamma))
         self._enter(Phase.START, t)
@@ -195,6 +204,16 @@ class FlipMachine:
     @property
     def done(self) -> bool:
         return self.phase in DONE_PHASES
+
+    def result(self) -> AttemptResult:
+        """The current (or last) attempt's outcome."""
+        return AttemptResult(self.phase == Phase.FLIPPED, self.a.thrusts, self.a.max_pitch, self.a.message,
+                             self.a.t_start)
+
+    def release(self) -> None:
+        """The attempt's owner (a goal) is gone: back to IDLE, except that a flipped robot keeps standing."""
+        if self.phase != Phase.FLIPPED:
+            self.phase = Phase.IDLE
 
     def step(self, m: Measurement) -> Output:
         """Advance the machine with one measurement; returns the torques to apply now."""
@@ -428,7 +447,3 @@ class FlipMachine:
         self.a.t_phase = t
         self.a.stalled_since, self.a.no_contact = None, 0
 
-
-def _replace(cfg: FlipConfig, **kw) -> FlipConfig:
-    from dataclasses import replace
-    return replace(cfg, **kw)

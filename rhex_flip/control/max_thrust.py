@@ -40,6 +40,11 @@ ACTIVE_BIT = {"tau_1>=min": 1, "tau_2>=min": 2, "tau_3>=min": 4, "tau_1<=max": 8
               "F_zc,spring>=0": 1024}
 
 
+def contact_model(m: Measurement, active: np.ndarray) -> dyn.Contact:
+    """The planar model the contact state selects: the rear toe stuck (and touching), or all sliding."""
+    return dyn.Contact.STUCK_REAR if (m.rear_toe_stuck and active[0]) else dyn.Contact.SLIDING
+
+
 class MaxThrust:
     """ThrustPolicy: tau* = argmax alpha_dd over T(q), by lp.solve(method)."""
 
@@ -56,15 +61,11 @@ class MaxThrust:
 
     def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand:
         active = np.asarray(active, dtype=bool)
-        contact = dyn.Contact.STUCK_REAR if (m.rear_toe_stuck and active[0]) else dyn.Contact.SLIDING
-        gamma = kin.toe_angles(m.pitch, m.pair_angle())
+        contact = contact_model(m, active)
         try:
-            model = dyn.build(self.robot, self.surface, contact, m.pitch, m.pitch_rate, gamma, active)
-            if not model.ok:
-                return ThrustCommand(np.zeros(3), ok=False, status=model.status.value,
-                                     contact_model=MODEL_CODE[contact])
-            lo, hi = lp.torque_box(self.robot, self.surface, m.pair_speed(), m.battery_voltage)
-            problem = self._tail_constraints(lp.thrust_problem(model, lo, hi), m, gamma, active, contact)
+            problem = self.problem(m, active, contact)
+            if isinstance(problem, str):
+                return ThrustCommand(np.zeros(3), ok=False, status=problem, contact_model=MODEL_CODE[contact])
             res = lp.solve(problem, self.method)
         except ModelInputError as exc:
             return ThrustCommand(np.zeros(3), ok=False, status=f"bad input: {exc}", contact_model=MODEL_CODE[contact])
@@ -76,6 +77,15 @@ class MaxThrust:
                              contact_model=MODEL_CODE[contact], predicted_pitch_acceleration=float(res.alpha_dd),
                              predicted_tail_normal_force=float(res.forces.get("F_zc", np.nan)),
                              active_constraints=bits, solve_time=res.solve_time)
+
+    def problem(self, m: Measurement, active: np.ndarray, contact: dyn.Contact) -> lp.ThrustProblem | str:
+        """The LP of Definition 2 for this measurement: T(q) and the objective; or why the model refuses."""
+        gamma = kin.toe_angles(m.pitch, m.pair_angle())
+        model = dyn.build(self.robot, self.surface, contact, m.pitch, m.pitch_rate, gamma, active)
+        if not model.ok:
+            return model.status.value
+        lo, hi = lp.torque_box(self.robot, self.surface, m.pair_speed(), m.battery_voltage)
+        return self._tail_constraints(lp.thrust_problem(model, lo, hi), m, gamma, active, contact)
 
     def _tail_constraints(self, problem: lp.ThrustProblem, m: Measurement, gamma, active, contact) -> lp.ThrustProblem:
         """F_zc >= margin in the rigid model and, with the tail down, in the spring-loaded one."""

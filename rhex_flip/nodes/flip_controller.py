@@ -7,17 +7,12 @@ difference is the cost of sending through DDS. The recommended way to run the
 controller on the robot;
 parameters are given per node as usual (--params-file with node sections, or /**).
 """
-from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorNode
+from rhex_flip import suite
 from rhex_flip.nodes.base import main_for_all
-from rhex_flip.nodes.duty_mapper import DutyMapperNode
-from rhex_flip.nodes.thrust_optimizer import ThrustOptimizerNode
-from rhex_flip.nodes.toe_stiction_detector import ToeStictionDetectorNode
-
-CONTROLLER_NODES = (AttitudeEstimatorNode, ToeStictionDetectorNode, ThrustOptimizerNode, DutyMapperNode)
 
 
 def main(args=None):
-    raise SystemExit(main_for_all(CONTROLLER_NODES, args))
+    raise SystemExit(main_for_all([suite.node_class(n) for n in suite.CONTROLLER_NODES], args))
 
 
 if __name__ == "__main__":

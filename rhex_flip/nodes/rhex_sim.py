@@ -9,18 +9,13 @@ the duty computed from a sample acts one period later, as on the robot.
 
 Fault injection (parameters fault.*, all off by default): plant faults (gyro
 bias step, battery sag, toe friction along the ground) wrap the simulator
-(rhex_flip.sim.faults); message faults act here. fault.imu_drop_rate drops
-each IMU message with that probability (its own seeded stream: the same seed
-drops the same samples). fault.sensor_latency holds every IMU and joint-state
-message back that long on the node's clock before publishing it (rounded up to
-whole control periods; the stamp stays the sample's), as a late message
-would be: it does arrive, later. In lockstep the simulator then waits for the
-answer to the sample it has just released, so the loop stays deterministic
-with latency + one period of actuation delay; it never waits for an answer to
-a sample whose IMU message was dropped (none will come) and steps on.
+(rhex_flip.sim.faults); message faults (fault.imu_drop_rate,
+fault.sensor_latency) act on the messages (rhex_flip.sim.message_faults). In
+lockstep (rhex_flip.sim.lockstep) the simulator waits for the answer to the
+sample it has just released, so the loop stays deterministic with latency +
+one period of actuation delay; it never waits for an answer to a sample whose
+IMU message was dropped (none will come) and steps on.
 """
-import math
-from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -33,19 +28,19 @@ from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from rhex_flip import suite
 from rhex_flip.model.params import ParameterError, config_dir, read_ros_parameters
 from rhex_flip.nodes.base import Diagnostics, StartupError, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns
-from rhex_flip.sim import physical
-from rhex_flip.sim.closed_loop import body_energy
 from rhex_flip.sim.duty_latch import DutyLatch
 from rhex_flip.sim.faults import RANGES as FAULT_RANGES, FaultySimulator, PlantFaults
+from rhex_flip.sim.lockstep import Action, Lockstep
+from rhex_flip.sim.message_faults import SensorMessageFaults
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
 from rhex_flip_msgs.msg import BodyState, MotorDuty
 from rhex_flip_msgs.srv import ResetSim
 
-HIP_JOINTS = [f"hip_{n}" for n in physical.HIP_NAMES]
 FAULT_DESCRIPTIONS = {  # the scalar fault.* parameters (their ranges: faults.RANGES)
     "gyro_bias_time": "[s] sim time of the gyro bias step",
     "battery_drop": "[V] battery EMF drop from fault.battery_drop_time",
@@ -113,17 +108,17 @@ class RhexSimNode(Node):
                                        0.0, 10.0)
         self.battery_period = declare(self, "battery_period", 0.02, "[s] battery state publication period", 0.002, 10.0)
         self.frame = declare(self, "world_frame", "odom", "frame of the ground truth")
-        self.pause_at = declare(self, "pause_at", 0.0,
+        pause_at = declare(self, "pause_at", 0.0,
                                 "[s] sim time at which to pause (lockstep) until rhex_sim/start; 0: never. A trial "
                                 "pauses to send its goal at a reproducible sample", 0.0, 1e6)
-        self.running = declare(self, "autostart", True,
+        autostart = declare(self, "autostart", True,
                                "step from the start; false: wait for the rhex_sim/start service (a recorder "
                                "or test can then subscribe first and miss nothing)")
         self.imu_frame = declare(self, "imu_frame", "imu_link", "frame of the IMU samples (aligned with base_link)")
         self.plant_faults = declare_faults(self)
-        self.imu_drop_rate = declare(self, "fault.imu_drop_rate", 0.0,
+        imu_drop_rate = declare(self, "fault.imu_drop_rate", 0.0,
                                      "[-] probability that an IMU message is dropped (seeded by 'seed')", 0.0, 1.0)
-        self.latency = declare(self, "fault.sensor_latency", 0.0,
+        latency = declare(self, "fault.sensor_latency", 0.0,
                                "[s] IMU and joint-state messages are published this much later (node clock, "
                                "rounded up to whole periods)", 0.0, 0.1)
         self._args = (robot, sim_params, surface)
@@ -131,12 +126,10 @@ class RhexSimNode(Node):
             self.sim = self.make_sim(self.seed)
         except (ParameterError, ValueError) as exc:
             raise StartupError(str(exc)) from None
-        self._drop_rng = np.random.default_rng([self.seed, 7])  # a stream of its own: the plant's stay as they were
-        self._delay = deque()      # (release time [s, node clock], stamp [ns], JointState, Imu or None)
-        self._awaited = None       # lockstep: stamp [ns] of the released sample whose answer is awaited
+        self.faults = SensorMessageFaults(latency, imu_drop_rate, self.seed)
+        self.lock = Lockstep(self.answer_timeout, self.follower_window, pause_at, autostart)
         self._last_out = None      # (JointState, Imu or None) last released: offered again while nobody answers
         self._last_tick = None
-        self._released_t = -math.inf  # [s] sim time of the newest released sample
         self.period = sim_params.control_period
         self.z_rest = float(self.sim.sample().truth.position[2])
         self.latch = DutyLatch(timeout, delay_steps=1 if self.mode == "lockstep" else 0)
@@ -149,20 +142,15 @@ class RhexSimNode(Node):
         self.pub_truth = self.create_publisher(BodyState, "rhex/ground_truth", qos)
         self.create_subscription(MotorDuty, "motor/duty", self.on_duty, qos)
         self.create_service(ResetSim, "rhex_sim/reset", self.on_reset)
-        self._follower_t = -math.inf
         if self.follower_window > 0.0:
             self.create_subscription(Header, "rhex_sim/follower", self.on_follower, qos)
         self.create_service(Trigger, "rhex_sim/start", self.on_start)
         self._t0_ns = self.get_clock().now().nanoseconds if self.mode == "realtime" else 0
-        self._answered = True
-        self._held = False
-        self._ever_answered = False
-        self._last_battery = -math.inf
+        self._last_battery = -float("inf")
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._published_wall = 0
         if self.mode == "lockstep":
             self.create_timer(0.01, self.on_lockstep_timeout, clock=self._wall)
-            if self.running:
+            if self.lock.running:
                 self.publish_sample()
         else:
             self.create_timer(self.period, self.on_realtime_tick, clock=self._wall)
@@ -189,44 +177,37 @@ class RhexSimNode(Node):
             self.diag.error(f"duty {list(np.round(duty, 3))} has NaN, Inf or |d| > 1: those motors get zero torque",
                             "rejected_duty")
         self.latch.receive(duty, self.now_s())
-        if self.mode == "lockstep" and not self._answered and stamp_ns(msg.header.stamp) == self._awaited:
-            self._answered = self._ever_answered = True
+        if self.mode == "lockstep" and self.lock.answer(stamp_ns(msg.header.stamp)):
             self.advance()
 
+    def wall_s(self) -> float:
+        return self._wall.now().nanoseconds * 1e-9
+
     def on_start(self, req, res):
-        if self.running:
-            self.pause_at = 0.0  # a resume that overtook the pause: cancel the pause
-        if not self.running:
-            self.running = True
-            if self.mode == "realtime":
+        if self.mode == "realtime":
+            if not self.lock.running:
+                self.lock.running = True
                 self._t0_ns = self.get_clock().now().nanoseconds
-            elif self._answered and self._published_wall:  # paused after an answer: step on
+        else:
+            action = self.lock.start()
+            if action is Action.STEP:   # paused after an answer: step on
                 self.advance()
-            elif not self.publish_sample():  # nothing to answer yet (sensor latency): step on
+            elif action is Action.PUBLISH and not self.publish_sample():  # nothing to answer (latency): step on
                 self.advance()
         res.success, res.message = True, "running"
         return res
 
     def on_follower(self, msg: Header):
-        self._follower_t = (stamp_ns(msg.stamp) - self._t0_ns) * 1e-9
-        if self._held and not self.follower_behind():
-            self._held = False
+        if self.lock.follower((stamp_ns(msg.stamp) - self._t0_ns) * 1e-9, self.sim.time) is Action.STEP:
             self.advance()
 
-    def follower_behind(self) -> bool:
-        return self.follower_window > 0.0 and self.sim.time - self._follower_t > self.follower_window
-
     def on_lockstep_timeout(self):
-        if not self.running or self._held:
-            return
-        waited = (self._wall.now().nanoseconds - self._published_wall) * 1e-9
-        if self._answered or waited < self.answer_timeout:
-            return
-        if not self._ever_answered:  # the controller graph is not up yet: offer the sample again
+        action = self.lock.timeout(self.wall_s())
+        if action is Action.REPUBLISH:  # the controller graph is not up yet: offer the sample again
             self.republish()
-            return
-        self.diag.count("unanswered_samples")
-        self.advance()
+        elif action is Action.STEP:
+            self.diag.count("unanswered_samples")
+            self.advance()
 
     def on_realtime_tick(self):
         now = self._wall.now().nanoseconds
@@ -235,21 +216,15 @@ class RhexSimNode(Node):
             if late > 0:
                 self.diag.count("late_ticks", late)
         self._last_tick = now
-        if self.running:
+        if self.lock.running:
             self.advance()
 
     # -- physics -------------------------------------------------------------------
     def advance(self):
         """Step once (realtime) or, in lockstep, until a released sample awaits its answer."""
         while True:
-            # pause once the sample at pause_at is out (with sensor latency: released, some steps later)
-            if self.mode == "lockstep" and self.pause_at > 0.0 and self._released_t >= self.pause_at - 1e-9:
-                self.pause_at = 0.0
-                self.running = False
-                return
-            if self.mode == "lockstep" and self.follower_behind():
-                self._held = True  # on_follower steps on when the follower catches up
-                return
+            if self.mode == "lockstep" and self.lock.before_step(self.sim.time) is not Action.STEP:
+                return   # paused until rhex_sim/start, or held until the follower catches up
             duty = self.latch.for_next_step(self.now_s())
             self.sim.step(duty)
             self.diag.counters["watchdog_trips"] = self.latch.watchdog_trips
@@ -267,11 +242,11 @@ class RhexSimNode(Node):
         stamp = rclpy.time.Time(nanoseconds=ns).to_msg()
         if self.mode == "lockstep":
             self.pub_clock.publish(ClockMsg(clock=stamp))
-        js = JointState(name=HIP_JOINTS, position=s.hip_angle.tolist(), velocity=s.hip_velocity.tolist(),
+        js = JointState(name=list(suite.HIP_JOINTS), position=s.hip_angle.tolist(), velocity=s.hip_velocity.tolist(),
                         effort=s.hip_torque.tolist())
         js.header.stamp = stamp
         imu = self.imu_message(s, stamp)
-        if self.imu_drop_rate > 0.0 and self._drop_rng.random() < self.imu_drop_rate:
+        if self.faults.drop_imu():
             imu = None
             self.diag.count("dropped_imu")
         if s.t - self._last_battery >= self.battery_period - 1e-9 or s.t < self._last_battery:
@@ -283,20 +258,17 @@ class RhexSimNode(Node):
         if self.pub_truth.get_subscription_count():  # ground truth only for whoever listens (trials, tests)
             self.pub_truth.publish(self.body_state(s, stamp))
         now = self.now_s()
-        self._delay.append((now + self.latency - 1e-9, ns, js, imu))
-        self._awaited = None
-        while self._delay and self._delay[0][0] <= now:
-            _, ns_k, js_k, imu_k = self._delay.popleft()
+        self.faults.push(now, ns, js, imu)
+        awaited, released_t = None, None
+        for ns_k, js_k, imu_k in self.faults.due(now):
             self._last_out = (js_k, imu_k)
-            self._released_t = (ns_k - self._t0_ns) * 1e-9
+            released_t = (ns_k - self._t0_ns) * 1e-9
             self.pub_js.publish(js_k)
             if imu_k is not None:
                 self.pub_imu.publish(imu_k)
-                self._awaited = ns_k
-        self._answered = self._awaited is None
-        self._published_wall = self._wall.now().nanoseconds
+                awaited = ns_k
         self.diag.tick()
-        return self._awaited is not None
+        return self.lock.released(released_t, awaited, self.wall_s())
 
     def republish(self):
         """Offer the last released sample again (the graph was not up when it went out)."""
@@ -306,7 +278,7 @@ class RhexSimNode(Node):
             self.pub_js.publish(js)
             if imu is not None:
                 self.pub_imu.publish(imu)
-        self._published_wall = self._wall.now().nanoseconds
+        self.lock.offered_again(self.wall_s())
 
     def imu_message(self, s, stamp) -> Imu:
         imu = Imu()
@@ -325,20 +297,14 @@ class RhexSimNode(Node):
         msg = BodyState(pitch=float(g.alpha), pitch_rate=float(g.alpha_dot),
                         tail_normal_force=float(g.tail_normal_force), tail_contact=bool(g.tail_normal_force > 0.0),
                         toe_contact=[bool(v) for v in g.pair_contact], toe_stuck=[bool(v) for v in g.pair_stuck],
-                        energy=body_energy(self.sim.plant_robot, g, self.z_rest))
+                        energy=g.body_energy(self.sim.plant_robot, self.z_rest))
         msg.header.stamp, msg.header.frame_id = stamp, self.frame
         msg.position.x, msg.position.y, msg.position.z = (float(v) for v in g.position)
         msg.velocity.x, msg.velocity.y, msg.velocity.z = (float(v) for v in g.velocity)
         w = g.angular_velocity
         msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (float(v) for v in w)
-        # per pair: the mean slip velocity of its touching toes, 0 when none touches
-        slip, touch = g.toe_slip_velocity.tolist(), g.toe_contact.tolist()
-        pairs = []
-        for i in (0, 2, 4):
-            v = [slip[k] for k in (i, i + 1) if touch[k]]
-            pairs.append(sum(v) / len(v) if v else 0.0)
-        msg.toe_slip_velocity = pairs
-        msg.leg_compression = [float(v) for v in g.leg_compression.reshape(3, 2).mean(1)]
+        msg.toe_slip_velocity = g.pair_slip_velocity()
+        msg.leg_compression = [float(v) for v in g.pair_compression()]
         return msg
 
     # -- reset service -----------------------------------------------------------------
@@ -353,15 +319,14 @@ class RhexSimNode(Node):
             res.success, res.message = False, str(exc)
             return res
         self.latch.clear()
-        self._delay.clear()
-        self._released_t = -math.inf
+        self.faults.clear()
+        self.lock.reset()
         self.z_rest = float(self.sim.sample().truth.position[2])
         # Stamps stay monotonic across resets: sim time restarts at 0 after this offset.
         self._t0_ns = (self.get_clock().now().nanoseconds if self.mode == "realtime"
                        else self._last_stamp_ns + int(round(self.period * 1e9)))
-        self._last_battery = -math.inf
-        self._ever_answered = False
-        if not self.publish_sample() and self.mode == "lockstep" and self.running:
+        self._last_battery = -float("inf")
+        if not self.publish_sample() and self.mode == "lockstep" and self.lock.running:
             self.advance()
         res.success, res.message, res.time = True, "reset", self.sim.time
         return res

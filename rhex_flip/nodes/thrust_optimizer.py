@@ -16,17 +16,19 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState, JointState
 
-from rhex_flip.control.quaternion import rotate
+from rhex_flip.control.controller import CONTROLLERS, make_machine
 from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
-from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
-from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
+from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN
+from rhex_flip.control.open_loop import SweepConfig
+from rhex_flip.control.quaternion import rotate
+from rhex_flip.control.start_gate import StartGate
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, StartupError, declare, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque, ToeContact
 
-CONTROLLERS = ("model_based", "open_loop")
+NOMINAL_DT = 0.002  # [s] the control period the start gate's low-pass assumes
 FEEDBACK_EVERY = 10  # action feedback every 10th control cycle (50 Hz) and at each phase change
 
 
@@ -102,9 +104,7 @@ class ThrustOptimizerNode(Node):
         self.order = StampOrder()
         self.answer = LastAnswer()
         self.last = None           # the latest Measurement
-        self.rest_since = None
-        self.rate_lp = 0.0
-        self.up_z = 1.0
+        self.gate = StartGate(self.robot)
         self.goal = None
         self._fb_phase, self._fb_count = None, 0
         self._done_future = None
@@ -112,12 +112,8 @@ class ThrustOptimizerNode(Node):
                                    goal_callback=self.on_goal, cancel_callback=lambda g: CancelResponse.ACCEPT)
 
     def make_machine(self, controller: str) -> FlipMachine:
-        if controller == "open_loop":
-            policy = OpenLoopSweep(self.sweep_cfg)
-        else:
-            policy = MaxThrust(self.robot, self.surface, method=self.lp_method, tail_force_margin=self.tail_margin,
-                               spring_aware=self.spring_aware)
-        return FlipMachine(self.robot, self.surface, policy, self.flip_cfg)
+        return make_machine(self.robot, self.surface, controller, self.flip_cfg, self.sweep_cfg,
+                            method=self.lp_method, tail_force_margin=self.tail_margin, spring_aware=self.spring_aware)
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -175,10 +171,7 @@ class ThrustOptimizerNode(Node):
         self.last = m
         o = msgs["att"].orientation
         up_z = rotate((o.w, o.x, o.y, o.z), (0.0, 0.0, 1.0))[2]  # base_link z in the world
-        self.up_z = up_z if math.isfinite(up_z) else math.nan
-        # At rest: the pitch rate, low-passed (50 ms) against gyro noise, stays small for 0.2 s.
-        self.rate_lp += (m.pitch_rate - self.rate_lp) * min(1.0, 0.002 / 0.05)
-        self.rest_since = (self.rest_since or m.t) if abs(self.rate_lp) < 0.05 else None
+        self.gate.update(m.t, m.pitch, m.pitch_rate, up_z, NOMINAL_DT)
         out = self.machine.step(m)
         self.publish(stamp, out)
         self.diag.tick()
@@ -252,24 +245,16 @@ class ThrustOptimizerNode(Node):
             return "a flip is already running"
         if goal.controller and goal.controller not in CONTROLLERS:
             return f"unknown controller {goal.controller!r}"
-        m = self.last
-        if m is None:
-            return "no sensor data yet"
-        if not (self.up_z <= -0.7 and abs(m.pitch) <= 0.2):  # NaN: refused
-            return f"not lying upside down and flat (pitch {m.pitch:.2f} rad, body z up-component {self.up_z:.2f})"
-        if self.rest_since is None or m.t - self.rest_since < 0.2:
-            return "not at rest"
-        return ""
+        return self.gate.refusal()
 
     async def execute(self, goal_handle):
         self.goal = goal_handle
         self._done_future = rclpy.task.Future()
         self.finish_if_done()
         await self._done_future
-        t0 = self.t_goal
-        a = self.machine
-        res = SelfRight.Result(success=a.phase == Phase.FLIPPED, thrusts=a.a.thrusts, max_pitch=a.a.max_pitch,
-                               duration=(self.last.t - t0) if self.last else 0.0, message=a.a.message)
+        r = self.machine.result()
+        res = SelfRight.Result(success=r.success, thrusts=r.thrusts, max_pitch=r.max_pitch,
+                               duration=(self.last.t - self.t_goal) if self.last else 0.0, message=r.message)
         if goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif res.success:
@@ -277,8 +262,7 @@ class ThrustOptimizerNode(Node):
         else:
             goal_handle.abort()
         self.goal = None
-        if self.machine.phase != Phase.FLIPPED:  # a flipped robot keeps standing
-            self.machine.phase = Phase.IDLE
+        self.machine.release()
         return res
 
     def finish_if_done(self):

@@ -41,7 +41,8 @@ from rhex_flip.model.validate import ModelInputError
 from . import physical
 from .sensors import HipEncoders, InertialAxis3
 from .sim_params import SimParams
-from .simulator import N_HIPS, DutyRejections, GroundTruth, Pose, Sample
+from .ground_truth import GroundTruth
+from .simulator import N_HIPS, DutyRejections, Pose, Sample
 
 TIP_OVER_MARGIN = 0.3   # [rad] past the tail-corner tip-over the plant stops: the flip is done
 MAX_REBUILDS = 6        # configuration changes tried per physics step
@@ -318,7 +319,7 @@ class ModelPlant:
         return GroundTruth(
             alpha=st.a, alpha_dot=st.w, position=np.array([st.y, 0.0, st.z]), velocity=np.array([st.vy, 0.0, st.vz]),
             orientation=q, angular_velocity=np.array([0.0, st.w, 0.0]),
-            hip_angle=physical.wrap_angle(two(st.phi, 2)), hip_velocity=two(st.phid, 2),
+            hip_angle=kin.wrap(two(st.phi, 2)), hip_velocity=two(st.phid, 2),
             leg_compression=np.zeros(N_HIPS), tail_normal_force=float(st.f_zc),
             toe_normal_force=two(st.forces / 2.0, 2), toe_slip_speed=two(np.abs(toe_v), 2),
             toe_slip_velocity=two(toe_v, 2), toe_contact=two(st.contact, 2), toe_stuck=two(stuck_pairs, 2),

@@ -12,11 +12,12 @@ import math
 
 import numpy as np
 
-from rhex_flip.model.kinematics import touch_angle
+from rhex_flip import suite
+from rhex_flip.model.kinematics import touch_angle, wrap
 from rhex_flip.model.motor import torque_from_duty
 from rhex_flip.model.params import RobotParams
 
-HIP_NAMES = ("rear_left", "rear_right", "middle_left", "middle_right", "front_left", "front_right")
+HIP_NAMES = suite.HIP_NAMES
 
 
 def hip_positions(p: RobotParams) -> np.ndarray:
@@ -194,10 +195,5 @@ def default_hip_angles(p: RobotParams) -> np.ndarray:
     height h. phi = 3 pi/2 - alpha - gamma (CONVENTIONS) at alpha = 0, wrapped
     to (-pi, pi].
     """
-    phi = wrap_angle(1.5 * math.pi - float(touch_angle(p, p.h)))
+    phi = wrap(1.5 * math.pi - float(touch_angle(p, p.h)))
     return np.full(n_legs(p), phi)
-
-
-def wrap_angle(a):
-    """Wrap to (-pi, pi] (CONVENTIONS)."""
-    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)

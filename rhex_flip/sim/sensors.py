@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .physical import wrap_angle
+from rhex_flip.model.kinematics import wrap
 
 
 class InertialAxis3:
@@ -63,4 +63,4 @@ class HipEncoders:
         velocity = (counts - self.counts) * (self.resolution / dt)
         self.counts = counts
         angle = counts * self.resolution
-        return wrap_angle(angle), velocity
+        return wrap(angle), velocity

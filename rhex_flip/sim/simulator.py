@@ -23,9 +23,11 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
+from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import ParameterError, RobotParams, SurfaceParams
 
 from . import physical
+from .ground_truth import GroundTruth
 from .mjcf import build_mjcf
 from .sensors import HipEncoders, InertialAxis3
 from .sim_params import SimParams
@@ -53,47 +55,6 @@ class Pose:
     alpha_dot: float = 0.0
     x_dot: float = 0.0
     z_dot: float = 0.0
-
-
-@dataclass(frozen=True)
-class GroundTruth:
-    """What the robot cannot measure, from the simulator's state.
-
-    position, velocity: base_link origin (the COM) in the world [m, m/s];
-    orientation: base_link quaternion (w, x, y, z) in the world;
-    angular_velocity: base_link rate in base_link [rad/s] (what a perfect gyro reads);
-    hip_angle, hip_velocity: exact phi (wrapped) and phi_dot;
-    leg_compression: radial compression of each leg [m] (> 0 shorter);
-    tail_normal_force: sum of the normal forces on the body's contacts [N] (the paper's F_zc);
-    toe_normal_force (6,) [N]; toe_slip_speed (6,): tangential speed of each
-    touching toe's contact point [m/s]; toe_slip_velocity (6,): its world-x
-    component, positive forward (the paper's front toes slide backward, the
-    rear toes forward); both 0 when the toe does not touch;
-    toe_contact (6,), toe_stuck (6,): touching; touching and slipping slower
-    than sim.stuck_speed;
-    pair_contact (3,), pair_stuck (3,): rear, middle, front pair: a toe of the
-    pair touches; the pair touches and every touching toe of it is stuck;
-    supply_voltage: the amplifiers' actual v_s [V].
-    """
-
-    alpha: float
-    alpha_dot: float
-    position: np.ndarray
-    velocity: np.ndarray
-    orientation: np.ndarray
-    angular_velocity: np.ndarray
-    hip_angle: np.ndarray
-    hip_velocity: np.ndarray
-    leg_compression: np.ndarray
-    tail_normal_force: float
-    toe_normal_force: np.ndarray
-    toe_slip_speed: np.ndarray
-    toe_slip_velocity: np.ndarray
-    toe_contact: np.ndarray
-    toe_stuck: np.ndarray
-    pair_contact: np.ndarray
-    pair_stuck: np.ndarray
-    supply_voltage: float
 
 
 @dataclass(frozen=True)
@@ -428,7 +389,7 @@ class Simulator:
             alpha=math.atan2(nz, nx), alpha_dot=alpha_dot,
             position=base_pos, velocity=v_base,
             orientation=d.xquat[b].copy(), angular_velocity=cvel[:3] @ rot,
-            hip_angle=physical.wrap_angle(d.qpos[self._hip_q]), hip_velocity=d.qvel[self._hip_v],
+            hip_angle=kin.wrap(d.qpos[self._hip_q]), hip_velocity=d.qvel[self._hip_v],
             leg_compression=d.qpos[self._leg_q],
             tail_normal_force=float(self._normal_impulse[0]), toe_normal_force=toe_fn,
             toe_slip_speed=slip, toe_slip_velocity=slip_x,

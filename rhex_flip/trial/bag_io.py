@@ -32,6 +32,8 @@ from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from rhex_flip import suite
+
 MSG_PACKAGE = "rhex_flip_msgs"
 _SEPARATOR = "=" * 80
 
@@ -50,7 +52,7 @@ FIELDS = {
     "battery": ("voltage",),
 }
 # JointState names of the six hips (a name containing one of these), CONVENTIONS order; the leg pairs.
-HIPS = ("rear_left", "rear_right", "middle_left", "middle_right", "front_left", "front_right")
+HIPS = suite.HIP_NAMES
 PAIRS = ("rear", "middle", "front")
 
 

@@ -14,22 +14,12 @@ from pathlib import Path
 import rclpy
 import yaml
 
+from rhex_flip import suite
 from rhex_flip.model.params import config_dir, surface_path
-from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorNode
 from rhex_flip.nodes.base import make_executor
-from rhex_flip.nodes.duty_mapper import DutyMapperNode
-from rhex_flip.nodes.rhex_sim import RhexSimNode
-from rhex_flip.nodes.thrust_optimizer import ThrustOptimizerNode
-from rhex_flip.nodes.toe_stiction_detector import ToeStictionDetectorNode
 
-NODES = {
-    "rhex_sim": RhexSimNode,
-    "attitude_estimator": AttitudeEstimatorNode,
-    "toe_stiction_detector": ToeStictionDetectorNode,
-    "thrust_optimizer": ThrustOptimizerNode,
-    "duty_mapper": DutyMapperNode,
-}
-CONTROLLER_NODES = tuple(n for n in NODES if n != "rhex_sim")
+NODES = {name: suite.node_class(name) for name in suite.NODES}   # name -> node class
+CONTROLLER_NODES = suite.CONTROLLER_NODES
 
 
 def graph_parameters(surface: str = "linoleum", controller: str = "model_based", seed: int = 1,

@@ -108,7 +108,7 @@ def finite_or_none(x) -> float | None:
 
 
 def log_figures(robot: RobotParams, log) -> dict:
-    """The trial summary's measured figures of a closed-loop run (sim.closed_loop.TrialLog)."""
+    """The trial summary's measured figures of a closed-loop run (closed_loop.TrialLog)."""
     a = log.array
     per = thrust_summaries(a("phase"), a("thrusts"), a("pitch"), a("energy"))
     return dict(success=bool(log.success), thrusts=int(log.thrusts),

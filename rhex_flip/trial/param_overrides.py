@@ -12,7 +12,7 @@ import dataclasses
 import yaml
 
 # (node, parameter) -> (closed-loop target, field): "contact" ContactConfig, "sweep" SweepConfig,
-# "run" a keyword of sim.closed_loop.run_flip.
+# "run" a keyword of closed_loop.run_flip.
 CLOSED_LOOP = {
     ("toe_stiction_detector", "stiction_method"): ("contact", "method"),
     ("toe_stiction_detector", "contact_tolerance"): ("contact", "contact_tolerance"),

@@ -41,26 +41,11 @@ from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from rhex_flip import suite
 from rhex_flip.nodes.base import make_executor, spin
 from rhex_flip.trial.bag_io import message_definition
 
-# The suite's topics (README): relative names resolve in the node's namespace.
-SUITE_TOPICS = {
-    "imu/data_raw": "sensor_msgs/msg/Imu",
-    "imu/data": "sensor_msgs/msg/Imu",
-    "joint_states": "sensor_msgs/msg/JointState",
-    "battery": "sensor_msgs/msg/BatteryState",
-    "motor/duty": "rhex_flip_msgs/msg/MotorDuty",
-    "rhex/hip_torque": "rhex_flip_msgs/msg/HipTorque",
-    "rhex/attitude": "rhex_flip_msgs/msg/Attitude",
-    "rhex/toe_contact": "rhex_flip_msgs/msg/ToeContact",
-    "rhex/flip_state": "rhex_flip_msgs/msg/FlipState",
-    "rhex/ground_truth": "rhex_flip_msgs/msg/BodyState",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "self_right/_action/feedback": "rhex_flip_msgs/action/SelfRight_FeedbackMessage",
-    "self_right/_action/status": "action_msgs/msg/GoalStatusArray",
-}
+SUITE_TOPICS = suite.TOPICS   # relative names resolve in the node's namespace
 
 QUEUE_DEPTH = 1000  # [messages] per topic: 2 s at 500 Hz of recorder lag before a loss (a loaded machine)
 

@@ -24,6 +24,7 @@ from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from rhex_flip import suite
 from rhex_flip.control.flip_machine import Phase
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.sim_params import load_sim_params
@@ -166,7 +167,7 @@ class _Client(Node):
         """Ground truth at the end: the robot lies on its other face (pitch near +-pi)."""
         if not self.truth:
             return None
-        return abs(self.truth[max(self.truth)][0]) > math.pi - 0.5
+        return abs(self.truth[max(self.truth)][0]) > math.pi - suite.UPRIGHT_TOLERANCE
 
 
 def _with_pause(opts: TrialOptions) -> dict:

@@ -12,7 +12,7 @@ single_process=True), each worker on its own ROS 2 domain (ROS_DOMAIN_ID =
 --domain-base + worker index, discovery on localhost only) set before rclpy
 is imported. A closed-loop trial (--trial closed-loop; always on the model
 plant, whose stick the paper reads from the true toe velocity) runs the same
-controller cores without ROS (sim.closed_loop.run_flip). Either is
+controller cores without ROS (rhex_flip.closed_loop.run_flip). Either is
 deterministic in its seed.
 
 Writes into --out: logs/worker_<i>.log (the nodes' console output), trials.jsonl (one TrialSummary JSON object per trial, in
@@ -107,7 +107,7 @@ def closed_loop_trial(surface: str, controller: str, seed: int, plant: str, sim_
                       sim_timeout: float | None, params=()) -> dict:
     """One trial of the controller cores against a plant without ROS; the record's fields as run_trial's."""
     from rhex_flip.model.params import load_robot
-    from rhex_flip.sim.closed_loop import run_flip
+    from rhex_flip.closed_loop import run_flip
     from rhex_flip.sim.sim_params import load_sim_params
     from rhex_flip.trial import metrics
     robot, t0 = load_robot(), time.monotonic()

@@ -1,10 +1,12 @@
-"""The controller cores against the simulator with no ROS, sample for sample as the node graph.
+"""The controller cores against the simulated plant with no ROS, sample for sample as the node graph.
 
-Each control period: the simulator's sample -> attitude estimator -> stiction
-detector -> state machine (+ thrust policy) -> duty mapper -> the simulator,
-which applies the duty one period later (the real loop's actuation delay).
-The nodes wrap exactly these cores, so this is the fast way to study a
-controller, and the reference the ROS tests are compared with.
+Each control period: the plant's sample -> attitude estimator -> contact
+detector -> start gate, state machine (+ thrust policy) -> duty mapper -> the
+plant, which applies the duty one period later (the real loop's actuation
+delay). The controller is wired by rhex_flip.control.controller, as in the
+thrust_optimizer node, so this is the fast way to study a controller, and the
+reference the ROS tests are compared with. It sits above both control/ and
+sim/ (docs/ARCHITECTURE.md): the plant knows nothing of the controller.
 """
 from __future__ import annotations
 
@@ -14,21 +16,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rhex_flip import suite
 from rhex_flip.control.attitude import AttitudeEstimator
 from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
+from rhex_flip.control.controller import make_machine
 from rhex_flip.control.duty_map import DutyMapper
-from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
-from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
-from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
+from rhex_flip.control.flip_machine import FlipConfig, Measurement, Phase
+from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN
+from rhex_flip.control.open_loop import SweepConfig
+from rhex_flip.control.quaternion import rotate
+from rhex_flip.control.start_gate import StartGate
 from rhex_flip.model import kinematics as kin
-from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams, SurfaceParams
+from rhex_flip.sim.model_plant import ModelPlant
+from rhex_flip.sim.sim_params import SimParams
+from rhex_flip.sim.simulator import Pose, Simulator
 
-from .model_plant import ModelPlant
-from .sim_params import SimParams
-from .simulator import Pose, Simulator
-
-UPRIGHT_TOLERANCE = 0.5   # [rad] the ROS trial's upright check: |alpha| > pi - this at the end
 
 
 @dataclass
@@ -39,7 +42,7 @@ class TrialLog:
     success: bool = False     # the machine reported FLIPPED and the robot ends upright (the ROS trial's verdict;
     #                           on the model plant, which stops at the tip-over, FLIPPED alone)
     flipped: bool = False     # the machine reported FLIPPED
-    upright: bool = False     # ground truth at the end: |alpha| > pi - UPRIGHT_TOLERANCE (on its belly)
+    upright: bool = False     # ground truth at the end: |alpha| > pi - suite.UPRIGHT_TOLERANCE (on its belly)
     end_pitch: float = math.nan  # [rad] ground-truth alpha at the end of the run
     thrusts: int = 0
     max_pitch: float = 0.0
@@ -54,12 +57,6 @@ class TrialLog:
         return np.asarray(self.columns[name])
 
 
-def body_energy(robot: RobotParams, truth, z_rest: float) -> float:
-    """Kinetic + potential energy of the body [J] (potential from the resting COM height)."""
-    v = np.asarray(truth.velocity)
-    return 0.5 * robot.m * float(v @ v) + 0.5 * robot.I * truth.alpha_dot ** 2 + robot.m * GRAVITY * (truth.position[2] - z_rest)
-
-
 def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, controller: str = "model_based",
              seed: int = 1, t_max: float = 8.0, rest_time: float = 0.5, flip_config: FlipConfig = FlipConfig(),
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
@@ -72,6 +69,8 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     start_pose: where the robot starts before settling (default: the start
     pose; e.g. legs left wherever a fall put them).
 
+    The attempt starts at the first sample from rest_time on that the start
+    gate allows (upside down, flat, at rest), as a self_right goal would.
     The run ends settle_after_flip after the machine finishes (FLIPPED or
     ABORTED), even past t_max, so that the landing is seen: success needs the
     robot upright (on its belly) at the end, as in the ROS trial.
@@ -90,11 +89,9 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     dt = sim_params.control_period
     est = AttitudeEstimator(robot=robot)
     det = ToeContactDetector(robot, contact_config)
-    if controller == "model_based":
-        policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin, spring_aware=spring_aware)
-    else:
-        policy = OpenLoopSweep(sweep_config or SweepConfig())
-    machine = FlipMachine(robot, surface, policy, flip_config)
+    machine = make_machine(robot, surface, controller, flip_config, sweep_config or SweepConfig(),
+                           tail_force_margin=tail_force_margin, spring_aware=spring_aware)
+    gate = StartGate(robot)
     mapper = DutyMapper(robot)
     log = TrialLog()
     applied = np.zeros(6)
@@ -110,7 +107,8 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         stuck = bool(s.truth.pair_stuck[0]) if plant == "model" else c.rear_toe_stuck
         m = Measurement(s.t, e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle, s.hip_velocity,
                         s.battery_voltage, c.in_contact, stuck, c.compression)
-        if not started and s.t >= rest_time:
+        gate.update(s.t, e.pitch, e.pitch_rate, rotate(e.q, (0.0, 0.0, 1.0))[2], dt)
+        if not started and s.t >= rest_time and not gate.refusal():
             machine.start(s.t, max_thrusts)
             started = True
         out = machine.step(m)
@@ -125,9 +123,9 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
                 torque=out.motor_torque.copy(), duty=duty.copy(), tail_force=g.tail_normal_force,
                 tail_contact=g.tail_normal_force > 0.0, pair_contact=g.pair_contact.copy(),
                 pair_stuck=g.pair_stuck.copy(), est_contact=c.in_contact.copy(), est_stuck=stuck,
-                evidence=c.evidence, energy=body_energy(robot, g, z_rest), x=g.position[0], z=g.position[2],
+                evidence=c.evidence, energy=g.body_energy(robot, z_rest), x=g.position[0], z=g.position[2],
                 toe_speed=c.toe_speed.copy(), toe_speed_sigma=c.toe_speed_sigma.copy(),
-                compression=c.compression.copy(), true_compression=g.leg_compression.reshape(3, 2).mean(1),
+                compression=c.compression.copy(), true_compression=g.pair_compression(),
                 true_toe_speed=g.toe_slip_velocity.reshape(3, 2).mean(1),
                 hip_speed=s.hip_velocity.copy(), battery=s.battery_voltage,
                 velocity=np.asarray(g.velocity, dtype=float).copy(), est_velocity=np.asarray(e.velocity, dtype=float).copy(),
@@ -147,8 +145,11 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         applied = duty
     log.flipped = machine.phase == Phase.FLIPPED
     log.end_pitch = float(s.truth.alpha)
-    log.upright = abs(log.end_pitch) > math.pi - UPRIGHT_TOLERANCE
+    log.upright = abs(log.end_pitch) > math.pi - suite.UPRIGHT_TOLERANCE
     # The model plant stops at the tip-over (its landing is not the paper's model): FLIPPED is the flip.
     log.success = log.flipped and (log.upright or plant == "model")
-    log.thrusts, log.max_pitch, log.message = machine.a.thrusts, machine.a.max_pitch, machine.a.message
+    r = machine.result()
+    log.thrusts, log.max_pitch, log.message = r.thrusts, r.max_pitch, r.message
+    if not started:
+        log.message = f"never started: {gate.refusal()}"
     return log

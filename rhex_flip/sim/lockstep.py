@@ -1,0 +1,109 @@
+"""The lockstep protocol of the simulated hardware: when the simulator may step on sim time.
+
+In lockstep the simulator publishes a sample, waits for the duty that answers
+it (same stamp), then steps: deterministic on a loaded machine. Besides, it
+pauses once the sample at pause_at is out (a trial sends its goal there),
+holds while a follower (a recorder that must miss nothing) is more than
+follower_window behind, and steps on without an answer after answer_timeout
+of wall time once the controller has answered at least once (before that,
+the graph is not up yet: the sample is offered again). The node (rhex_sim)
+asks this object what to do; times are sim seconds, wall times seconds of a
+monotonic clock.
+"""
+from __future__ import annotations
+
+import enum
+import math
+
+
+class Action(enum.Enum):
+    NONE = "none"
+    STEP = "step"             # step the simulator on
+    REPUBLISH = "republish"   # offer the last released sample again
+    PUBLISH = "publish"       # publish the current sample; step on if it awaits no answer
+    PAUSE = "pause"           # stop before the next step until start()
+    HOLD = "hold"             # stop until the follower catches up
+
+
+class Lockstep:
+    def __init__(self, answer_timeout: float, follower_window: float = 0.0, pause_at: float = 0.0,
+                 running: bool = True):
+        self.answer_timeout = answer_timeout
+        self.follower_window = follower_window   # 0: no follower
+        self.pause_at = pause_at                 # [s] 0: never
+        self.running = running
+        self.awaited: int | None = None          # stamp [ns] of the released sample whose answer is awaited
+        self.answered = True
+        self.ever_answered = False
+        self.held = False
+        self.follower_t = -math.inf              # [s] newest stamp the follower has seen
+        self.released_t = -math.inf              # [s] sim time of the newest released sample
+        self.published_wall = None               # [s] wall time of the last publication
+
+    def released(self, released_t: float | None, awaited: int | None, wall: float) -> bool:
+        """A sample was published: the newest released sample's time (None: none released) and the stamp
+        whose answer is awaited (None: no IMU went out, nothing will answer). Returns whether one is awaited."""
+        if released_t is not None:
+            self.released_t = released_t
+        self.awaited = awaited
+        self.answered = awaited is None
+        self.published_wall = wall
+        return awaited is not None
+
+    def offered_again(self, wall: float) -> None:
+        self.published_wall = wall
+
+    def answer(self, stamp: int) -> bool:
+        """A duty stamped `stamp` arrived: True if it answers the awaited sample (step on)."""
+        if self.answered or stamp != self.awaited:
+            return False
+        self.answered = self.ever_answered = True
+        return True
+
+    def before_step(self, sim_time: float) -> Action:
+        """PAUSE once the sample at pause_at is out (with sensor latency: released, some steps later), HOLD
+        while the follower lags, else STEP."""
+        if self.pause_at > 0.0 and self.released_t >= self.pause_at - 1e-9:
+            self.pause_at = 0.0
+            self.running = False
+            return Action.PAUSE
+        if self.follower_behind(sim_time):
+            self.held = True
+            return Action.HOLD
+        return Action.STEP
+
+    def follower_behind(self, sim_time: float) -> bool:
+        return self.follower_window > 0.0 and sim_time - self.follower_t > self.follower_window
+
+    def follower(self, follower_t: float, sim_time: float) -> Action:
+        """The follower reports the stamp it has reached: STEP if that releases a hold."""
+        self.follower_t = follower_t
+        if self.held and not self.follower_behind(sim_time):
+            self.held = False
+            return Action.STEP
+        return Action.NONE
+
+    def start(self) -> Action:
+        """rhex_sim/start: run. STEP if paused after an answer, else PUBLISH (the paused sample, or the first);
+        a start that overtook the pause cancels the pause."""
+        if self.running:
+            self.pause_at = 0.0
+            return Action.NONE
+        self.running = True
+        if self.answered and self.published_wall is not None:
+            return Action.STEP
+        return Action.PUBLISH
+
+    def timeout(self, wall: float) -> Action:
+        """Called periodically: STEP on when the awaited answer is answer_timeout late (REPUBLISH while the
+        controller has never answered)."""
+        if not self.running or self.held or self.answered or self.published_wall is None:
+            return Action.NONE
+        if wall - self.published_wall < self.answer_timeout:
+            return Action.NONE
+        return Action.STEP if self.ever_answered else Action.REPUBLISH
+
+    def reset(self) -> None:
+        """The simulator was reset: nothing released yet, the controller must answer anew."""
+        self.released_t = -math.inf
+        self.ever_answered = False
