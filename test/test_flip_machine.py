@@ -30,7 +30,7 @@ def meas(t, pitch=0.0, rate=0.0, acc=0.0, phi=None, contact=(True, True, True), 
 
 
 def started(policy=None, cfg=FlipConfig()):
-    fm = FlipMachine(R, S, policy or FakePolicy(), cfg)
+    fm = FlipMachine(R, policy or FakePolicy(), cfg)
     fm.start(0.0)
     return fm
 
@@ -64,7 +64,7 @@ def test_pose_i_timeout_aborts():
     while not fm.done:
         fm.step(meas(t, phi=np.zeros(6)))
         t += 0.01
-    assert fm.phase == Phase.ABORTED and "Pose I" in fm.a.message
+    assert fm.phase == Phase.ABORTED and "Pose I" in fm.result().message
 
 
 def test_thrust_phases_ascent_apex_descent_collision_fallback():
@@ -84,7 +84,7 @@ def test_thrust_phases_ascent_apex_descent_collision_fallback():
     fm.step(meas(t := t + 0.002, 0.5, -3.0, contact=(False, False, False)))
     assert fm.phase == Phase.DESCENT
     fm.step(meas(t := t + 0.002, fm.impact_pitch, -3.0, acc=50.0, contact=(False, False, True)))
-    assert fm.phase == Phase.COLLISION and fm.a.thrusts == 1
+    assert fm.phase == Phase.COLLISION and fm.result().thrusts == 1
     fm.step(meas(t := t + 0.002, fm.impact_pitch - 0.05, -1.0, acc=80.0, contact=(False, False, True)))
     assert fm.phase == Phase.COLLISION
     out = fm.step(meas(t := t + 0.002, fm.impact_pitch - 0.06, 0.3, acc=80.0, contact=(True, True, True)))
@@ -148,7 +148,7 @@ def test_every_waiting_phase_times_out(phase):
     fm._enter(phase, t)
     while not fm.done and t < 5.0:
         fm.step(meas(t := t + 0.002, 0.75, 0.3 if phase == Phase.ASCENT else -0.0, contact=(False, False, False)))
-    assert fm.phase == Phase.ABORTED and phase.name in fm.a.message
+    assert fm.phase == Phase.ABORTED and phase.name in fm.result().message
     assert t - fm.a.t_phase < 0.01 and t <= 0.06 + fm.cfg.phase_timeout + 0.05
 
 
@@ -156,7 +156,7 @@ def test_abort_on_max_thrusts():
     fm = started(FakePolicy(), FlipConfig(max_thrusts=1))
     _, t = to_thrust(fm)
     _bounce(fm, t, 0.6)
-    assert fm.phase == Phase.ABORTED and "max 1" in fm.a.message
+    assert fm.phase == Phase.ABORTED and "max 1" in fm.result().message
 
 
 def test_abort_when_apex_does_not_grow():
@@ -164,14 +164,14 @@ def test_abort_when_apex_does_not_grow():
     _, t = to_thrust(fm)
     fm.a.last_apex = 0.65
     _bounce(fm, t, 0.6)
-    assert fm.phase == Phase.ABORTED and "not above" in fm.a.message
+    assert fm.phase == Phase.ABORTED and "not above" in fm.result().message
 
 
 def test_abort_on_stale_measurement():
     fm = started()
     _, t = to_thrust(fm)
     fm.step(meas(t + 0.5, 0.1, 2.0))
-    assert fm.phase == Phase.ABORTED and "stale" in fm.a.message
+    assert fm.phase == Phase.ABORTED and "stale" in fm.result().message
     fm2 = started()
     _, t = to_thrust(fm2)
     fm2.step(meas(t - 0.01, 0.1, 2.0))              # time going backward
@@ -182,7 +182,7 @@ def test_cancel_and_done():
     fm = started()
     _, t = to_thrust(fm)
     fm.cancel(t, "operator")
-    assert fm.phase == Phase.ABORTED and fm.done and fm.a.message == "operator"
+    assert fm.phase == Phase.ABORTED and fm.done and fm.result().message == "operator"
     out = fm.step(meas(t + 0.002, 0.1, 1.0))
     assert np.all(np.isfinite(out.motor_torque)) and np.all(np.abs(out.motor_torque) < 2.0)
 
@@ -248,7 +248,7 @@ def test_torque_within_motor_limits():
 
 
 def test_pre_impact_pose_front_leg_vertical():
-    fm = FlipMachine(R, S, FakePolicy())
+    fm = FlipMachine(R, FakePolicy())
     gamma = kin.toe_angles(fm.impact_pitch, fm.pre_impact_phi[::2])
     assert gamma[2] == pytest.approx(math.pi / 2)
     _, z_b = kin.com_from_tail(R, fm.impact_pitch)

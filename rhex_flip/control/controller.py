@@ -34,4 +34,4 @@ def make_policy(robot: RobotParams, surface: SurfaceParams, controller: str, swe
 def make_machine(robot: RobotParams, surface: SurfaceParams, controller: str, flip: FlipConfig = FlipConfig(),
                  sweep: SweepConfig = SweepConfig(), **thrust) -> FlipMachine:
     """The energy-pumping state machine driving the chosen policy."""
-    return FlipMachine(robot, surface, make_policy(robot, surface, controller, sweep, **thrust), flip)
+    return FlipMachine(robot, make_policy(robot, surface, controller, sweep, **thrust), flip)

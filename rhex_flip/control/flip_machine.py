@@ -21,7 +21,7 @@ import numpy as np
 
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.motor import motor_torque_limits
-from rhex_flip.model.params import RobotParams, SurfaceParams
+from rhex_flip.model.params import RobotParams
 
 
 class Phase(enum.IntEnum):
@@ -172,9 +172,8 @@ class _Attempt:
 class FlipMachine:
     """Runs one self-righting attempt at a time; call step() every control cycle."""
 
-    def __init__(self, robot: RobotParams, surface: SurfaceParams, policy: ThrustPolicy,
-                 config: FlipConfig = FlipConfig()):
-        self.robot, self.surface, self.policy, self.cfg = robot, surface, policy, config
+    def __init__(self, robot: RobotParams, policy: ThrustPolicy, config: FlipConfig = FlipConfig()):
+        self.robot, self.policy, self.cfg = robot, policy, config
         self.phase = Phase.IDLE
         self.a = _Attempt()
         # Tail-corner tip-over: the COM passes over the corner (-d, -h).
