@@ -44,6 +44,16 @@ def test_pauses_once_the_pause_sample_is_out_and_a_start_resumes():
     assert lock.before_step(1.0) is Action.STEP      # the pause happens once
 
 
+def test_the_pause_waits_for_a_sample_that_will_be_answered():
+    """A trial sends its goal once the controller answered the pause sample: one without IMU never is."""
+    lock = Lockstep(answer_timeout=0.2, pause_at=1.0)
+    lock.released(1.0, None, wall=0.0)              # the IMU message of the 1.0 s sample was dropped
+    assert lock.before_step(1.0) is Action.STEP
+    lock.released(1.002, 1002, wall=0.0)
+    lock.answer(1002)
+    assert lock.before_step(1.002) is Action.PAUSE
+
+
 def test_a_start_that_overtakes_the_pause_cancels_it():
     lock = Lockstep(answer_timeout=0.2, pause_at=1.0)
     assert lock.start() is Action.NONE and lock.pause_at == 0.0

@@ -2,7 +2,9 @@
 
 In lockstep the simulator publishes a sample, waits for the duty that answers
 it (same stamp), then steps: deterministic on a loaded machine. Besides, it
-pauses once the sample at pause_at is out (a trial sends its goal there),
+pauses once the first sample from pause_at on that awaits an answer is out (a
+trial sends its goal once the controller has answered it; a sample whose IMU
+message was dropped gets no answer, so the pause waits for the next one),
 holds while a follower (a recorder that must miss nothing) is more than
 follower_window behind, and steps on without an answer after answer_timeout
 of wall time once the controller has answered at least once (before that,
@@ -38,6 +40,7 @@ class Lockstep:
         self.held = False
         self.follower_t = -math.inf              # [s] newest stamp the follower has seen
         self.released_t = -math.inf              # [s] sim time of the newest released sample
+        self.released_awaits = False             # ... and whether an answer to it is awaited
         self.published_wall = None               # [s] wall time of the last publication
 
     def released(self, released_t: float | None, awaited: int | None, wall: float) -> bool:
@@ -45,6 +48,7 @@ class Lockstep:
         whose answer is awaited (None: no IMU went out, nothing will answer). Returns whether one is awaited."""
         if released_t is not None:
             self.released_t = released_t
+            self.released_awaits = awaited is not None
         self.awaited = awaited
         self.answered = awaited is None
         self.published_wall = wall
@@ -61,9 +65,9 @@ class Lockstep:
         return True
 
     def before_step(self, sim_time: float) -> Action:
-        """PAUSE once the sample at pause_at is out (with sensor latency: released, some steps later), HOLD
-        while the follower lags, else STEP."""
-        if self.pause_at > 0.0 and self.released_t >= self.pause_at - 1e-9:
+        """PAUSE once a sample from pause_at on that awaits an answer is out (with sensor latency: released,
+        some steps later), HOLD while the follower lags, else STEP."""
+        if self.pause_at > 0.0 and self.released_t >= self.pause_at - 1e-9 and self.released_awaits:
             self.pause_at = 0.0
             self.running = False
             return Action.PAUSE
@@ -106,4 +110,5 @@ class Lockstep:
     def reset(self) -> None:
         """The simulator was reset: nothing released yet, the controller must answer anew."""
         self.released_t = -math.inf
+        self.released_awaits = False
         self.ever_answered = False
