@@ -116,7 +116,12 @@ def reject_runtime_changes_outside(node: Node, validators: dict):
 
 
 class Diagnostics:
-    """Publishes one DiagnosticStatus on /diagnostics at 1 Hz: rate, counters, last error."""
+    """Publishes one DiagnosticStatus on /diagnostics at 1 Hz: rate, counters, last error.
+
+    The level says how the node did in the period just past: WARN with the
+    period's last error when it had one, OK again once a period passes clean.
+    Counters and the last error (with its age) stay in the values.
+    """
 
     def __init__(self, node: Node, name: str, period: float = 1.0):
         self._node = node
@@ -125,6 +130,8 @@ class Diagnostics:
         self.counters: dict[str, int] = {}
         self.values: dict[str, float] = {}
         self.last_error = ""
+        self._last_error_t = None   # [s, monotonic] when last_error happened
+        self._period_error = ""     # the last error of the current period ("" none)
         self._ticks = 0
         self._t0 = time.monotonic()
         self._logged = -math.inf  # [s, monotonic] of the last error logged
@@ -144,8 +151,9 @@ class Diagnostics:
         every call (~0.3 ms), which a node erring each 2 ms cycle cannot afford.
         """
         self.count(key)
-        self.last_error = message
+        self.last_error = self._period_error = message
         now = time.monotonic()
+        self._last_error_t = now
         if now - self._logged >= 1.0:
             self._logged = now
             self._node.get_logger().warn(message)
@@ -155,10 +163,13 @@ class Diagnostics:
         rate = self._ticks / max(now - self._t0, 1e-9)
         self._ticks, self._t0 = 0, now
         st = DiagnosticStatus(name=self._name, hardware_id="rhex15")
-        rejected = sum(v for k, v in self.counters.items() if k.startswith("rejected"))
-        st.level = DiagnosticStatus.WARN if (self.last_error or rejected) else DiagnosticStatus.OK
-        st.message = self.last_error or "ok"
+        st.level = DiagnosticStatus.WARN if self._period_error else DiagnosticStatus.OK
+        st.message = self._period_error or "ok"
+        self._period_error = ""
         st.values = [KeyValue(key="rate_hz", value=f"{rate:.1f}")]
+        if self.last_error:
+            st.values += [KeyValue(key="last_error", value=self.last_error),
+                          KeyValue(key="last_error_age_s", value=f"{now - self._last_error_t:.1f}")]
         st.values += [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         st.values += [KeyValue(key=k, value=f"{v:.6g}") for k, v in sorted(self.values.items())]
         msg = DiagnosticArray(status=[st])
