@@ -16,7 +16,7 @@ from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
 from rhex_flip.model import kinematics as kin
 from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, declare, declare_robot, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
-from rhex_flip.nodes.stamp_sync import LastAnswer, StampSync
+from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip_msgs.msg import Attitude
 
 NOMINAL_DT = 0.002
@@ -62,6 +62,7 @@ class AttitudeEstimatorNode(Node):
                                  lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._last_ns = None
+        self.order = StampOrder()
         self.answer = LastAnswer()
 
     def kinematic_pitch(self, joints) -> float | None:
@@ -80,10 +81,13 @@ class AttitudeEstimatorNode(Node):
         if self.answer.repeat(t):
             self.diag.count("repeated_samples")
             return
-        if self._last_ns is not None and t <= self._last_ns:
-            self.diag.error(f"IMU stamp {t} ns not after the last {self._last_ns} ns: sample dropped",
+        if not self.order.accept(t):
+            self.diag.error(f"IMU stamp {t} ns not after the last {self.order.last} ns: sample dropped",
                             "rejected_out_of_order")
             return
+        if self.order.jumped:
+            self.diag.error(f"IMU stamps jumped back to {t} ns: a new timeline from here", "time_jumps")
+            self._last_ns = None
         dt = NOMINAL_DT if self._last_ns is None else (t - self._last_ns) * 1e-9
         if dt > 0.05:
             self.diag.error(f"IMU gap of {dt:.3f} s: integrating one nominal period", "gaps")

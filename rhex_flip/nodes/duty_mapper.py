@@ -72,8 +72,12 @@ class DutyMapperNode(Node):
         if not self.order.accept(stamp_ns(cmd.header.stamp)):
             self.diag.error(f"torque command stamped {stamp_ns(cmd.header.stamp)} ns, before the newest "
                             f"{self.order.last} ns: refused", "rejected_out_of_order")
-        elif not self.mapper.set_torque(cmd.motor_torque, now):
-            self.diag.error(self.mapper.status.last_error, "rejected_torque")
+        else:
+            if self.order.jumped:
+                self.diag.error(f"torque command stamps jumped back to {stamp_ns(cmd.header.stamp)} ns: a new "
+                                "timeline from here", "time_jumps")
+            if not self.mapper.set_torque(cmd.motor_torque, now):
+                self.diag.error(self.mapper.status.last_error, "rejected_torque")
         self.publish(cmd.header.stamp)
 
     def on_joint_state(self, msg: JointState):

@@ -100,16 +100,34 @@ class StampOrder:
 
     A node whose core integrates or filters over time must not be fed an
     out-of-order or repeated sample: accept() says whether to use it (a
-    repeat of the sample just answered: LastAnswer).
+    repeat of the sample just answered: LastAnswer). But a clock that jumped
+    (one sample stamped in the future, a restarted bag replay, a reset sim)
+    would have every later sample refused for good: resync_after refused
+    samples in a row, each after the one before, are a new timeline, and the
+    last of them is accepted with `jumped` set (the node restarts what
+    depends on the time since the last sample).
     """
 
-    def __init__(self, strict: bool = True):
+    def __init__(self, strict: bool = True, resync_after: int = 25):
         self.strict = strict
+        self.resync_after = resync_after   # [samples] 25: 50 ms at 500 Hz
         self.last: int | None = None
+        self.jumped = False                # the last accept() started a new timeline
+        self.jumps = 0
+        self._run = 0                      # refused samples in a row, in order among themselves
+        self._run_last: int | None = None
 
     def accept(self, stamp_ns: int) -> bool:
+        self.jumped = False
         if self.last is not None and (stamp_ns <= self.last if self.strict else stamp_ns < self.last):
-            return False
+            in_order = self._run_last is not None and stamp_ns > self._run_last
+            self._run = self._run + 1 if in_order else 1
+            self._run_last = stamp_ns
+            if self._run < self.resync_after:
+                return False
+            self.jumped = True
+            self.jumps += 1
+        self._run, self._run_last = 0, None
         self.last = stamp_ns
         return True
 

@@ -161,6 +161,10 @@ class ThrustOptimizerNode(Node):
         if not self.order.accept(stamp_ns(stamp)):
             self.diag.error(f"sample stamped {stamp_ns(stamp)} ns not after the last: dropped", "rejected_out_of_order")
             return
+        if self.order.jumped:   # a running flip aborts on the time step (FlipMachine: stale); rest is timed anew
+            self.diag.error(f"sample stamps jumped back to {stamp_ns(stamp)} ns: a new timeline from here",
+                            "time_jumps")
+            self.gate = StartGate(self.robot)
         m = self.measurement(msgs)
         if m is None:
             if self.goal is not None and not self.machine.done:

@@ -1,0 +1,58 @@
+"""A node's diagnostics: WARN for a period with an error, OK again after a clean one; counters kept."""
+from diagnostic_msgs.msg import DiagnosticStatus
+
+from rhex_flip.nodes.base import Diagnostics
+
+
+class _Node:
+    """What Diagnostics uses of a node, recording what it publishes."""
+
+    def __init__(self):
+        self.published = []
+
+    def get_name(self):
+        return "tester"
+
+    def create_publisher(self, msg_type, topic, depth):
+        node = self
+
+        class _Pub:
+            def publish(self, msg):
+                node.published.append(msg)
+        return _Pub()
+
+    def create_timer(self, period, callback):
+        self.publish_now = callback
+
+    def get_logger(self):
+        class _Log:
+            def warn(self, message):
+                pass
+        return _Log()
+
+    def get_clock(self):
+        class _Clock:
+            def now(self):
+                from rclpy.time import Time
+                return Time()
+        return _Clock()
+
+
+def _status(node):
+    node.publish_now()
+    st = node.published[-1].status[0]
+    return st.level, st.message, {kv.key: kv.value for kv in st.values}
+
+
+def test_a_start_up_error_does_not_latch_the_level():
+    node = _Node()
+    diag = Diagnostics(node, "test")
+    assert _status(node)[:2] == (DiagnosticStatus.OK, "ok")
+    diag.error("non-finite attitude: zero torque", "rejected_nonfinite")
+    level, message, values = _status(node)
+    assert level == DiagnosticStatus.WARN and message == "non-finite attitude: zero torque"
+    assert values["rejected_nonfinite"] == "1"
+    level, message, values = _status(node)          # a clean period: OK again, the history kept
+    assert (level, message) == (DiagnosticStatus.OK, "ok")
+    assert values["rejected_nonfinite"] == "1" and values["last_error"] == "non-finite attitude: zero torque"
+    assert float(values["last_error_age_s"]) >= 0.0
