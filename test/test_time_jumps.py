@@ -29,21 +29,17 @@ def test_repeated_or_shuffled_old_stamps_never_resync():
 def test_attitude_estimator_recovers_from_a_future_stamp():
     with Harness(AttitudeEstimatorNode) as h:
         out = h.listen(Attitude, "rhex/attitude")
-        p_imu, p_js = h.publisher(Imu, "imu/data_raw"), h.publisher(JointState, "joint_states")
-        assert h.spin_until(lambda: p_imu.get_subscription_count() and p_js.get_subscription_count(), 5.0)
+        pubs = (h.publisher(JointState, "joint_states"), h.publisher(Imu, "imu/data_raw"))
+        assert h.spin_until(lambda: all(p.get_subscription_count() for p in pubs), 5.0)
         t = now_s(h.node)
-
-        def send(ts):
-            p_js.publish(joints(ts))
-            p_imu.publish(imu(ts))
+        # five samples, one stamped 1000 s ahead (e.g. a wall-clock stamp into a sim-time graph), 40 more
+        stamps = [t + 0.002 * k for k in range(5)] + [t + 1000.0] + [t + 0.002 * k for k in range(5, 45)]
+        n = 0
+        for i, ts in enumerate(stamps):
+            pubs[0].publish(joints(ts))
+            pubs[1].publish(imu(ts))
             h.spin(0.01)
-
-        for k in range(5):
-            send(t + 0.002 * k)
-        send(t + 1000.0)                              # e.g. a wall-clock stamp into a sim-time graph
-        n = len(out)
-        for k in range(5, 45):
-            send(t + 0.002 * k)
+            n = len(out) if i == 5 else n
         h.spin(0.1)
         later = [m.header.stamp for m in out[n:]]
         assert stamp(t + 0.002 * 44) in later and len(later) >= 40 - StampOrder().resync_after
