@@ -1,12 +1,15 @@
 """An installed executable runs as its own process and talks to the test over DDS."""
 import os
+import signal
 import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import rclpy
 from ament_index_python.packages import get_package_prefix
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import BatteryState, JointState
 
@@ -65,3 +68,28 @@ def test_duty_mapper_refuses_to_start_with_out_of_range_parameter():
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2
     assert "command_timeout" in out and "0.001" in out and "0.5" in out
+
+
+@pytest.mark.parametrize("name, args, topic, msg_type, sig", [
+    ("rhex_sim", ("-p", "clock_mode:=realtime"), "joint_states", JointState, signal.SIGINT),
+    ("rhex_sim", ("-p", "clock_mode:=realtime"), "joint_states", JointState, signal.SIGTERM),
+    ("flip_controller", (), "/diagnostics", DiagnosticArray, signal.SIGINT),
+])
+def test_a_stop_signal_ends_a_busy_executable_cleanly(name, args, topic, msg_type, sig):
+    """Ctrl-C (or SIGTERM) while it works: exit 0, no traceback, no callback on a shut-down context."""
+    proc = start_executable(name, *args)
+    try:
+        with RosContext() as ctx:
+            node = rclpy.create_node("tester", context=ctx)
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            got = []
+            node.create_subscription(msg_type, topic, got.append, 10)
+            assert spin_until(ex, lambda: len(got) >= 3, 30.0), f"{name} published nothing on {topic}"
+            proc.send_signal(sig)
+            out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out[-2000:]
+    assert "Traceback" not in out and "Exception in" not in out and "context is invalid" not in out, out[-2000:]

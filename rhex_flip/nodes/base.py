@@ -8,7 +8,9 @@ same tables the core validates with (rhex_flip.model.params).
 from __future__ import annotations
 
 import math
+import signal
 import sys
+import threading
 import time
 
 import rclpy
@@ -17,6 +19,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from rhex_flip.model import params as P
 
@@ -194,14 +197,29 @@ def main_for(node_class, args=None) -> int:
     return main_for_all([node_class], args)
 
 
+def _stop_on_signals() -> threading.Event:
+    """SIGINT and SIGTERM set the returned event: the spin loop ends between callbacks, then the nodes are
+    destroyed and the context shut down in that order (rclpy's own handler shuts the context down at once,
+    under a running callback, whose next publish then fails). A second signal ends the process at once."""
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+        signal.signal(signum, signal.SIG_DFL)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    return stop
+
+
 def main_for_all(node_classes, args=None) -> int:
     """main() for one or several nodes in one process, on one EventsExecutor."""
     names = ", ".join(c.__name__ for c in node_classes)
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # e.g. a parameter file that is not valid YAML
         print(f"[{names}] cannot start: cannot read the arguments or parameter files: {exc}", file=sys.stderr)
         return 2
+    stop = _stop_on_signals()
     nodes = []
     try:
         executor = make_executor()
@@ -212,7 +230,7 @@ def main_for_all(node_classes, args=None) -> int:
                 print(f"[{node_class.__name__}] cannot start: {exc}", file=sys.stderr)
                 return 2
             executor.add_node(nodes[-1])
-        spin(executor)
+        spin(executor, stop.is_set)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
