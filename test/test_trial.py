@@ -9,15 +9,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
 from ament_index_python.packages import get_package_prefix
+from builtin_interfaces.msg import Time
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.executors import SingleThreadedExecutor
 from rosbags.highlevel import AnyReader
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import load_robot
 from rhex_flip.trial.bag_io import load_trial
 from rhex_flip.trial.runner import TrialOptions, run_trial
+from ros_helpers import RosContext
 
 FAST_TOPICS = ["/imu/data_raw", "/imu/data", "/joint_states", "/motor/duty", "/rhex/hip_torque", "/rhex/attitude",
                "/rhex/toe_contact", "/rhex/flip_state", "/rhex/ground_truth", "/clock"]
@@ -92,11 +97,32 @@ def flip_trial_exe():
     return str(Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "flip_trial")
 
 
-def test_flip_trial_json_summary_is_the_last_line(tmp_path):
-    out = subprocess.run([flip_trial_exe(), "--single-process", "--controller", "open_loop", "--no-report",
-                          "--bag", str(tmp_path / "ol"), "--json"], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
-    summary = json.loads(out.stdout.strip().splitlines()[-1])
+def test_flip_trial_json_summary_is_the_last_line_and_its_graph_keeps_to_its_own_domain(tmp_path):
+    """A trial beside a running graph (here: this test's domain) does not talk to it."""
+    proc = subprocess.Popen([flip_trial_exe(), "--single-process", "--controller", "open_loop", "--no-report",
+                             "--bag", str(tmp_path / "ol"), "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    heard = {"trial": 0, "tester": 0}
+    with RosContext() as ctx:
+        node = rclpy.create_node("neighbour", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+
+        def on_clock(msg):
+            heard["tester" if msg.clock.sec == 4242 else "trial"] += 1
+        node.create_subscription(ClockMsg, "/clock", on_clock, 10)
+        pub = node.create_publisher(ClockMsg, "/clock", 10)
+        deadline, next_pub = time.monotonic() + 300, 0.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            if time.monotonic() > next_pub:              # the neighbour's own traffic, 10 Hz: heard
+                pub.publish(ClockMsg(clock=Time(sec=4242)))
+                next_pub = time.monotonic() + 0.1
+            ex.spin_once(timeout_sec=0.05)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr[-3000:]
+    assert heard["tester"] > 0 and heard["trial"] == 0, heard
+    assert "ROS domain " in stderr and f"ROS domain {os.environ['ROS_DOMAIN_ID']} " not in stderr
+    summary = json.loads(stdout.strip().splitlines()[-1])
     for key in ("surface", "controller", "success", "thrusts", "max_pitch", "flip_time", "tail_lift_max",
                 "stick_delay", "thrust_apex", "thrust_peak_energy", "bag"):
         assert key in summary

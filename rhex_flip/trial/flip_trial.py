@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 
@@ -37,7 +38,27 @@ def parse_args(argv):
     p.add_argument("--no-report", action="store_true", help="skip the figures and the animation")
     p.add_argument("--no-animation", action="store_true", help="skip the animation (animation.gif)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object, the last line")
+    p.add_argument("--domain", default="own",
+                   help="ROS domain of the trial's graph: 'own' (default: a domain of its own, from the process "
+                        "id, discovery on this machine only, so that trials side by side and a running graph do "
+                        "not talk to each other), 'ambient' (ROS_DOMAIN_ID as set, to watch with ros2 tools) or "
+                        "a number 0-232")
     return p.parse_args(argv)
+
+
+def _use_domain(choice: str) -> int | None:
+    """Set ROS_DOMAIN_ID (before rclpy starts; child processes inherit it); returns it, None for 'ambient'."""
+    if choice == "ambient":
+        return None
+    if choice == "own":
+        domain = 1 + os.getpid() % 100
+    elif choice.isdigit() and 0 <= int(choice) <= 232:
+        domain = int(choice)
+    else:
+        raise ValueError(f"--domain {choice!r} must be 'own', 'ambient' or a number 0-232")
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return domain
 
 
 def main(argv=None) -> int:
@@ -45,6 +66,11 @@ def main(argv=None) -> int:
     try:
         surface_path(args.surface)
     except ParameterError as exc:
+        print(f"flip_trial: {exc}", file=sys.stderr)
+        return 2
+    try:
+        domain = _use_domain(args.domain)
+    except ValueError as exc:
         print(f"flip_trial: {exc}", file=sys.stderr)
         return 2
     stop = {"requested": False}
@@ -67,7 +93,9 @@ def main(argv=None) -> int:
     print(f"flip_trial: {args.surface}, {args.controller}, seed {args.seed}, "
           f"{'real time' if args.realtime else 'lockstep'}, "
           f"{'one process' if args.single_process else 'separate processes'}"
-          + (f", kill {args.kill}" if args.kill else ""), file=sys.stderr)
+          + (f", kill {args.kill}" if args.kill else "")
+          + (f"; ROS domain {domain} (watch: ROS_DOMAIN_ID={domain} ros2 topic list)" if domain is not None else ""),
+          file=sys.stderr)
     try:
         s = run_trial(opts, progress=progress, stop=lambda: stop["requested"])
     except TrialError as exc:
