@@ -108,3 +108,19 @@ def test_bad_samples_are_refused_and_state_unchanged(gyro, accel, dt):
     with pytest.raises(ValueError):
         est.update(gyro, accel, dt)
     np.testing.assert_array_equal(est.q, q)
+
+
+def test_a_robot_moved_while_at_rest_is_relevelled_and_drift_is_corrected_gently():
+    """Estimated on its belly (after a flip) but lying on its back (put there by hand): re-level at rest."""
+    on_belly = quat.multiply(quat.from_axis_angle((0, -1, 0), math.pi), UPSIDE_DOWN)
+    est = AttitudeEstimator(q0=on_belly)
+    assert abs(abs(quat.paper_pitch(est.q)) - math.pi) < 1e-9
+    for _ in range(600):                                   # 1.2 s at rest on its back
+        est.update(*imu_samples(UPSIDE_DOWN, (0, 0, 0)), DT)
+    assert est.relevels == 1 and abs(quat.paper_pitch(est.q)) < 1e-6
+    # a drift well inside relevel_angle: corrected a share per sample, no jump
+    tilted = quat.multiply(quat.from_axis_angle((0, -1, 0), 0.2), UPSIDE_DOWN)
+    est = AttitudeEstimator(q0=tilted)
+    pitches = [est.update(*imu_samples(UPSIDE_DOWN, (0, 0, 0)), DT).pitch for _ in range(600)]
+    assert est.relevels == 0 and abs(pitches[-1]) < 1e-3
+    assert max(abs(a - b) for a, b in zip(pitches, pitches[1:])) < 0.2 * 0.06

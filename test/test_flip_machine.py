@@ -282,3 +282,19 @@ def test_the_legs_springs_bound_the_thrust_that_keeps_the_tail_down():
     assert abs(loaded.pair_torque[0]) < 0.5 * abs(free.pair_torque[0])   # less thrust than the rigid model allows
     m, rear = _rear_alone(a=0.5, compression=0.012)
     assert not aware.thrust(m, rear, Phase.THRUST_II).ok and rigid.thrust(m, rear, Phase.THRUST_II).ok
+
+
+def test_after_its_goal_a_flipped_machine_only_stands():
+    """Put back on its back after a flip (by hand, or a sim reset), the robot is not thrust over again."""
+    pol = FakePolicy()
+    fm = started(pol)
+    fm.step(meas(0.0, pitch=fm.tip_over_pitch + 0.1))
+    assert fm.phase == Phase.FLIPPED and fm.result().success
+    fm.step(meas(0.002, pitch=fm.tip_over_pitch + 0.2))       # still pushing with the toes down
+    pushes = len(pol.phases)
+    assert pushes >= 1 and set(pol.phases) == {Phase.FLIPPED}
+    fm.release()
+    for k in range(10):                                      # lying on its back again, toes down
+        out = fm.step(meas(0.004 + 0.002 * k, pitch=0.0))
+        assert out.thrust is None and fm.phase == Phase.FLIPPED
+    assert len(pol.phases) == pushes

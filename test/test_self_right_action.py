@@ -59,3 +59,33 @@ def test_goal_refusal_second_goal_and_cancel_mid_thrust():
         assert all(t.status != "optimal" for t in after)  # no thrust after the cancel
         assert states[-1].phase in (FlipState.IDLE, FlipState.ABORTED)
         node.destroy_node()
+
+
+def test_after_a_flip_and_a_reset_a_second_goal_flips_again():
+    """The robot put back on its back (rhex_sim/reset, as by hand): the estimator re-levels at rest, the
+    second goal is accepted and flips (it had stayed upright in the estimate and sat refused or stuck)."""
+    from rhex_flip_msgs.srv import ResetSim
+    with InProcessGraph(surface="linoleum") as g:
+        node = rclpy.create_node("action_test", context=g.context)
+        g.add_node(node)
+        client = ActionClient(node, SelfRight, "self_right")
+        start = node.create_client(Trigger, "rhex_sim/start")
+        reset = node.create_client(ResetSim, "rhex_sim/reset")
+        while not (start.service_is_ready() and reset.service_is_ready() and client.server_is_ready()):
+            g.spin_once(0.05)
+        sim, est = g.nodes["rhex_sim"], g.nodes["attitude_estimator"].est
+        wait(g, start.call_async(Trigger.Request()))
+        results = []
+        for attempt in range(2):
+            # at rest 0.2 s after the accelerometer settles (its 0.1 s steadiness filter forgets the reset's
+            # 2 g step in ~0.75 s), then the start gate's 0.2 s: 2 s after the reset
+            t_rest = sim.sim.time + (1.0 if attempt == 0 else 2.0)
+            while sim.sim.time < t_rest:
+                g.spin_once(0.01)
+            handle = wait(g, client.send_goal_async(SelfRight.Goal()))
+            assert handle.accepted, f"goal {attempt + 1} refused"
+            results.append(wait(g, handle.get_result_async(), 120.0).result)
+            assert wait(g, reset.call_async(ResetSim.Request())).success
+        assert [r.success for r in results] == [True, True], [r.message for r in results]
+        assert est.relevels >= 1
+        node.destroy_node()

@@ -42,6 +42,9 @@ class AttitudeConfig:
     #   compress by up to 5 cm then, 0.1 rad over the 0.47 m lever from the tail. With the robot's gyro
     #   figures the reset is weighted by the two uncertainties (the gyro's, grown since the last rest).
     impact_window: float = 0.1       # [s] how recent the fall must be for a spike to count as a collision
+    relevel_angle: float = 0.5       # [rad] at rest, a tilt error this large is no drift (five sigmas of the
+    #   gyro's integration over 10 s of motion, longer than any attempt): the robot was moved by hand, or the
+    #   simulator reset. Re-level at once as at the start; smaller errors are corrected gently.
 
 
 @dataclass
@@ -84,6 +87,7 @@ class AttitudeEstimator:
         self._impact_reset_done = False
         self.resets = 0
         self.impacts = 0
+        self.relevels = 0   # re-levellings at rest after the robot was moved (relevel_angle)
 
     def _is_still(self, gyro, accel, dt) -> bool:
         """Rest: gravity-sized accel and both signals steady around their 0.1 s means.
@@ -215,6 +219,10 @@ class AttitudeEstimator:
         # Afterwards correct gently: a small share of the tilt error per sample.
         correction = quat.from_two_vectors(quat.rotate(self.q, up_body), (0.0, 0.0, 1.0))
         angle = 2.0 * math.acos(max(min(correction[0], 1.0), -1.0))
+        if angle > self.cfg.relevel_angle:
+            self.q = quat.level_with_heading(up_body)
+            self.relevels += 1
+            return
         if angle > 1e-9:
             axis = correction[1:] / math.sin(angle / 2.0)
             self.q = quat.normalized(quat.multiply(quat.from_axis_angle(axis, angle * 0.05), self.q))

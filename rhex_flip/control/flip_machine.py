@@ -210,9 +210,15 @@ class FlipMachine:
                              self.a.t_start)
 
     def release(self) -> None:
-        """The attempt's owner (a goal) is gone: back to IDLE, except that a flipped robot keeps standing."""
+        """The attempt's owner (a goal) is gone: back to IDLE, except that a flipped robot keeps standing.
+
+        Standing only: the push after FLIPPED belongs to the attempt, so a robot put back on its back by hand
+        after a flip is never thrust over again without a goal.
+        """
         if self.phase != Phase.FLIPPED:
             self.phase = Phase.IDLE
+        else:
+            self.a.landing = True
 
     def step(self, m: Measurement) -> Output:
         """Advance the machine with one measurement; returns the torques to apply now."""

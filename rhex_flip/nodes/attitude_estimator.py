@@ -103,7 +103,7 @@ class AttitudeEstimatorNode(Node):
             return
         self._last_ns = t
         self.diag.tick()
-        self.diag.counters.update(resets=self.est.resets, impacts=self.est.impacts, inexact_sync=self.sync.inexact)
+        self.diag.counters.update(resets=self.est.resets, impacts=self.est.impacts, relevels=self.est.relevels, inexact_sync=self.sync.inexact)
         self.publish(imu, e)
 
     def publish(self, raw: Imu, e):
