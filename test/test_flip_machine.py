@@ -270,8 +270,8 @@ def test_the_legs_springs_bound_the_thrust_that_keeps_the_tail_down():
     """A rear leg compressed by Thrust I pushes the hip, and the tail near it, up whatever the torque:
     the spring-loaded tail row binds where the rigid model alone would thrust, and with a stiffly
     compressed leg no torque keeps the tail down (T(q) empty: the machine coasts)."""
-    from rhex_flip.control.max_thrust import MaxThrust
-    rigid = MaxThrust(R, S, spring_aware=False)
+    from rhex_flip.control.max_thrust import MaxThrust, MaxThrustConfig
+    rigid = MaxThrust(R, S, MaxThrustConfig(spring_aware=False))
     aware = MaxThrust(R, S)
     m, rear = _rear_alone(a=0.5, compression=0.0)
     free, relaxed = rigid.thrust(m, rear, Phase.THRUST_II), aware.thrust(m, rear, Phase.THRUST_II)

@@ -11,7 +11,7 @@ from rhex_flip.model.cycle import MeasuredState, maximal_thrust
 from rhex_flip.model.dynamics import Contact, ModelStatus
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.model.thrust_lp import LPStatus, METHODS, torque_box
-from rhex_flip.model.validate import ModelInputError
+from rhex_flip.spec import ParameterError
 
 ROBOT = load_robot()
 LINO = load_surface("linoleum")
@@ -66,9 +66,9 @@ def test_cycle_with_the_body_in_the_air_needs_its_height():
     assert "F_zc>=0" not in res.thrust.active
     # its ground force acts behind the COM: pushing would pitch the nose down, so the LP leaves it idle
     assert res.tau[0] == pytest.approx(0.0, abs=1e-12) and "F_1>=0" in res.thrust.active
-    with pytest.raises(ModelInputError, match="z_b"):
+    with pytest.raises(ParameterError, match="z_b"):
         maximal_thrust(ROBOT, LINO, _state(alpha=alpha), Contact.FREE)
-    with pytest.raises(ModelInputError, match="z_b"):
+    with pytest.raises(ParameterError, match="z_b"):
         maximal_thrust(ROBOT, LINO, _state(alpha=alpha, z_b=0.01), Contact.FREE)   # body below the ground
 
 
@@ -109,16 +109,16 @@ def test_cycle_reports_stiction_outside_the_cone_without_refusing():
     (dict(phi=[[1.0, 2.0, 3.0]]), "phi"), (dict(phi="abc"), "phi"),
 ])
 def test_cycle_bad_measurements_raise_model_input_error(kw, name):
-    with pytest.raises(ModelInputError, match=name):
+    with pytest.raises(ParameterError, match=name):
         maximal_thrust(ROBOT, LINO, _state(**kw), Contact.SLIDING)
 
 
 def test_cycle_bad_arguments_raise_model_input_error():
-    with pytest.raises(ModelInputError, match="state"):
+    with pytest.raises(ParameterError, match="state"):
         maximal_thrust(ROBOT, LINO, {"alpha": 0.1}, Contact.SLIDING)
-    with pytest.raises(ModelInputError, match="contact"):
+    with pytest.raises(ParameterError, match="contact"):
         maximal_thrust(ROBOT, LINO, _state(), "sliding")
-    with pytest.raises(ModelInputError, match="robot"):
+    with pytest.raises(ParameterError, match="robot"):
         maximal_thrust(None, LINO, _state(), Contact.SLIDING)
-    with pytest.raises(ModelInputError, match="method"):
+    with pytest.raises(ParameterError, match="method"):
         maximal_thrust(ROBOT, LINO, _state(), Contact.SLIDING, method="cplex")

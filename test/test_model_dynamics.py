@@ -22,7 +22,7 @@ from rhex_flip.model import dynamics as dy
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.dynamics import Contact, ModelStatus, Sliding
 from rhex_flip.model.params import SurfaceParams, load_robot, load_surface
-from rhex_flip.model.validate import ModelInputError
+from rhex_flip.spec import ParameterError
 
 ROBOT = load_robot()
 LINO = load_surface("linoleum")
@@ -296,12 +296,12 @@ def test_sliding_check_flags_velocities_against_the_assumption():
 def test_bad_inputs_raise_model_input_error(kwargs, name):
     args = dict(robot=ROBOT, surface=LINO, alpha=0.2, alpha_dot=0.0, gamma=[0.3, 0.4, 0.5], in_contact=ALL)
     args.update(kwargs)
-    with pytest.raises(ModelInputError, match=name):
+    with pytest.raises(ParameterError, match=name):
         dy.sliding_toes(**args)
 
 
 def test_bad_sliding_and_contact_raise():
-    with pytest.raises(ModelInputError, match="sliding"):
+    with pytest.raises(ParameterError, match="sliding"):
         Sliding(toes=(1, 0, -1))
-    with pytest.raises(ModelInputError, match="contact"):
+    with pytest.raises(ParameterError, match="contact"):
         dy.build(ROBOT, LINO, "sliding", 0.2, 0.0, np.full(3, 0.5), ALL)

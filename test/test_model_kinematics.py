@@ -7,7 +7,7 @@ import pytest
 
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import load_robot
-from rhex_flip.model.validate import ModelInputError
+from rhex_flip.spec import ParameterError
 
 P = load_robot()
 
@@ -134,7 +134,7 @@ def test_pitch_from_leg_returns_none_without_a_solution():
     (lambda: kin.toe_velocities(P, 0.0, 0.0, [1.0] * 3, [1.0, np.inf, 0.0], 0.0), "gamma_dot"),
 ])
 def test_bad_inputs_raise_model_input_error(call, name):
-    with pytest.raises(ModelInputError, match=name):
+    with pytest.raises(ParameterError, match=name):
         call()
 
 

@@ -17,7 +17,7 @@ from rhex_flip.model import thrust_lp as lp
 from rhex_flip.model.dynamics import Contact
 from rhex_flip.model.params import SurfaceParams, load_robot, load_surface
 from rhex_flip.model.thrust_lp import LPStatus, ThrustProblem
-from rhex_flip.model.validate import ModelInputError
+from rhex_flip.spec import ParameterError
 
 ROBOT = load_robot()
 LINO = load_surface("linoleum")
@@ -150,16 +150,16 @@ def test_lp_forces_and_objective_come_from_the_model():
 
 def test_bad_method_problem_and_box_raise():
     pr = _problem([1.0, 1.0, 1.0], [], [], [-1, -1, -1], [1, 1, 1])
-    with pytest.raises(ModelInputError, match="method"):
+    with pytest.raises(ParameterError, match="method"):
         lp.solve(pr, "simplex")
-    with pytest.raises(ModelInputError, match="problem"):
+    with pytest.raises(ParameterError, match="problem"):
         lp.solve("problem")
     model = dy.sliding_toes(ROBOT, LINO, 0.3, 0.0, np.full(3, 0.5), np.array([False] * 3))
-    with pytest.raises(ModelInputError, match="lo"):
+    with pytest.raises(ParameterError, match="lo"):
         lp.thrust_problem(model, [1, 1, 1], [0, 0, 0])
-    with pytest.raises(ModelInputError, match="hi"):
+    with pytest.raises(ParameterError, match="hi"):
         lp.thrust_problem(model, [0, 0, 0], [1, 1])
-    with pytest.raises(ModelInputError, match="v_s"):
+    with pytest.raises(ParameterError, match="v_s"):
         lp.torque_box(ROBOT, LINO, np.zeros(3), 0.0)
 
 

@@ -4,6 +4,7 @@ import math
 import pytest
 import yaml
 
+from rhex_flip import spec
 from rhex_flip.model import params
 from rhex_flip.model.params import ParameterError, RobotParams, SurfaceParams
 
@@ -40,8 +41,11 @@ def _outside(lo, hi, lo_open, hi_open):
 @pytest.mark.parametrize("section, values, cls", [
     ("robot", _robot_values, RobotParams), ("surface", _surface_values, SurfaceParams)])
 def test_every_range_error_names_the_parameter_and_its_range(section, values, cls):
-    for name, (lo, hi, lo_open, hi_open) in params.ranges(section).items():
-        for bad in _outside(lo, hi, lo_open, hi_open) + [float("nan"), "x"]:
+    for name, s in spec.specs(cls).items():
+        if s.lo is None or s.size:  # strings; vectors are checked item by item below
+            continue
+        lo, hi = s.lo, s.hi
+        for bad in _outside(lo, hi, s.lo_open, s.hi_open) + [float("nan"), "x"]:
             v = values()
             v[name] = bad
             with pytest.raises(ParameterError) as err:

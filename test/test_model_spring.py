@@ -7,6 +7,7 @@ rhex_flip.model). Both are exact linear algebra: agreement to 1e-9 relative.
 MuJoCo: the same planar robot with slide-jointed legs, as the rigid models
 are checked in test_model_dynamics.py (soft contacts extrapolated to rigid).
 """
+import copy
 import dataclasses
 import math
 
@@ -84,7 +85,8 @@ def test_rigid_model_is_the_spring_model_at_the_compression_its_forces_settle_to
     """Given the springs the rigid model's toe forces would compress (stiff legs: delta ~ 0), the
     spring-loaded model predicts the rigid model's pitch acceleration and tail force. Point toes: the
     rigid models are the paper's, whose toe is the leg's end."""
-    stiff = dataclasses.replace(ROBOT, leg_stiffness=1e12, toe_radius=0.0)
+    stiff = copy.copy(dataclasses.replace(ROBOT, toe_radius=0.0))
+    object.__setattr__(stiff, "leg_stiffness", 1e12)  # the rigid limit: past robot.leg_stiffness's sane range
     rng = np.random.default_rng(5)
     stuck = contact is Contact.STUCK_REAR
     checked = 0

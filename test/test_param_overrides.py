@@ -1,7 +1,10 @@
 """Node parameters for sweeps: parsed once, handed to the nodes, or mapped onto the closed loop's cores."""
 import pytest
 
+from rhex_flip import spec
 from rhex_flip.control.contact_state import ContactConfig
+from rhex_flip.control.max_thrust import MaxThrustConfig
+from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.trial.param_overrides import CLOSED_LOOP, ParamOverride, closed_loop_kwargs, ros_overrides
 
 
@@ -33,8 +36,9 @@ def test_closed_loop_sets_the_field_the_node_sets():
     kw = closed_loop_kwargs(ps)
     assert kw["contact_config"].debounce == 6
     assert kw["contact_config"].latched_debounce == ContactConfig().latched_debounce
-    assert kw["spring_aware"] is False and kw["sweep_config"].speed == 20
-    assert all(field in ContactConfig.__dataclass_fields__ for target, field in CLOSED_LOOP.values()
-               if target == "contact")
+    assert kw["thrust_config"].spring_aware is False and kw["sweep_config"].speed == 20
+    configs = {"contact": ContactConfig, "sweep": SweepConfig, "thrust": MaxThrustConfig}
+    for (node, name), (target, field) in CLOSED_LOOP.items():  # the node's name for the field, by its spec
+        assert spec.full_name(configs[target], field) == name, (node, name)
     with pytest.raises(ValueError, match="no closed-loop counterpart"):
         closed_loop_kwargs([ParamOverride.parse("duty_mapper:watchdog_timeout=0.1")])

@@ -158,5 +158,5 @@ def test_no_surface_carries_a_stiction_threshold():
 
 
 def test_unknown_method_is_refused():
-    with pytest.raises(ValueError, match="stiction method"):
+    with pytest.raises(ValueError, match="stiction_method"):
         ContactConfig(method="magic")

@@ -16,6 +16,7 @@ import numpy as np
 
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams
+from rhex_flip.spec import param, validate
 
 from . import quaternion as quat
 from .inertial_velocity import InertialVelocity
@@ -24,24 +25,36 @@ WORLD_Y = np.array([0.0, 1.0, 0.0])
 
 @dataclass(frozen=True)
 class AttitudeConfig:
-    """Tuning of the estimator; units in the names' comments."""
+    """Tuning of the estimator (attitude_estimator's parameters)."""
 
-    rest_gyro: float = 0.1           # [rad/s] RMS gyro deviation from its 0.1 s mean (with accel ~ g) that counts as rest
-    rest_accel: float = 0.5          # [m/s^2] RMS accel deviation, and |mean accel| - g, that count as rest
-    rest_time: float = 0.2           # [s] continuous rest before bias learning / tilt alignment
-    bias_time_constant: float = 1.0  # [s] low-pass time constant of the bias estimate at rest
-    accel_cutoff: float = 20.0       # [Hz] cut-off of the pitch-acceleration differentiator
-    impact_accel: float = 25.0       # [m/s^2] |accel| above this while falling marks a collision
-    falling_rate: float = -0.5       # [rad/s] a pitch rate below this within impact_window before: falling
-    reset_window: float = 0.04       # [rad] a kinematic pitch this far from the estimate is refused.
+    rest_gyro: float = param(0.1, "RMS gyro deviation from its 0.1 s mean (with accel ~ g) that counts as rest; "
+                             "too high learns motion into the bias", "rad/s", 1e-4, 1.0)
+    rest_accel: float = param(0.5, "RMS accel deviation, and |mean accel| - g, that count as rest", "m/s^2",
+                              1e-3, 5.0)
+    rest_time: float = param(0.2, "continuous rest before the bias is learnt (and the tilt aligned)", "s",
+                             0.0, 10.0)
+    bias_time_constant: float = param(1.0, "gyro bias low-pass time constant at rest", "s", 0.01, 100.0)
+    accel_cutoff: float = param(20.0, "pitch acceleration filter cut-off; the stiction detector reads it", "Hz",
+                                1.0, 200.0)
+    impact_accel: float = param(25.0, "accelerometer norm that marks a collision (while falling)", "m/s^2",
+                                10.0, 500.0)
+    falling_rate: float = param(-0.5, "pitch rate below which the body is falling (before a collision)", "rad/s",
+                                -20.0, 0.0)
+    reset_window: float = param(0.04, "kinematic pitch farther than this from the estimate is refused", "rad",
+                                0.0, 1.0)
     #   The kinematic pitch assumes rigid legs with the tail and a toe down; right after a collision
     #   the front legs are compressed by up to ~5 cm (1900 N/m each), which over the 0.47 m tail-to-
     #   front-hip lever reads ~0.1 rad too high. Only small (drift-sized) corrections are trusted.
-    reset_hold: float = 0.05         # [s] after an impact, resets are applied for this long
-    impact_pitch_sigma: float = 0.05  # [rad] 1-sigma of the kinematic pitch at a collision: the front legs
-    #   compress by up to 5 cm then, 0.1 rad over the 0.47 m lever from the tail. With the robot's gyro
-    #   figures the reset is weighted by the two uncertainties (the gyro's, grown since the last rest).
-    impact_window: float = 0.1       # [s] how recent the fall must be for a spike to count as a collision
+    reset_hold: float = param(0.05, "resets allowed this long after an impact", "s", 0.0, 1.0)
+    impact_pitch_sigma: float = param(0.05, "1-sigma of the kinematic pitch at a collision (weights the reset)",
+                                      "rad", 1e-6, 1.0)
+    #   The front legs compress by up to 5 cm then, 0.1 rad over the 0.47 m lever from the tail. With the
+    #   robot's gyro figures the reset is weighted by the two uncertainties (the gyro's, grown since the last rest).
+    impact_window: float = param(0.1, "how recent the fall must be for an accelerometer spike to be a collision",
+                                 "s", 0.0, 1.0)
+
+    def __post_init__(self):
+        validate(self)
 
 
 @dataclass

@@ -33,6 +33,7 @@ import numpy as np
 
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import RobotParams
+from rhex_flip.spec import param, validate
 
 from .stiction import AccelerationConfig, AccelerationStiction
 
@@ -59,23 +60,30 @@ METHODS = ("kinematic", "acceleration")
 
 @dataclass(frozen=True)
 class ContactConfig:
-    """Contact and stiction detection: statistical (kinematic) or the paper's (acceleration), not per surface."""
+    """Contact and stiction detection (toe_stiction_detector's parameters): statistical (kinematic) or the
+    paper's (acceleration), not per surface."""
 
-    method: str = "kinematic"         # "kinematic" (toe speed from the chain) or "acceleration" (paper Sec. V-C)
-    contact_tolerance: float = 0.02   # [m] a rigid toe this close to the ground counts as touching
-    stick_sigmas: float = 3.0         # [-] kinematic: |toe speed| within this many sigma of zero is at rest
-    debounce: int = 5                 # [samples] kinematic: consecutive samples at rest to switch to stuck, and
-    #   sliding to switch back: a contact state counts once it has lasted 10 ms (five control periods; the
-    #   model chosen acts a period later; chosen by measurement, docs/MEASUREMENTS.md)
-    latched_debounce: int = 12        # [samples] kinematic: sliding samples to leave a stick reached with only the
-    #   rear legs down: 24 ms, one period of a toe (leg_mass / 3) on its leg spring, 2 pi sqrt(m / k) = 23.5 ms,
-    #   the cycle of the loaded leg's stick-slip chatter (paper Sec. V-C)
-    arming_pitch: float = 0.35        # [rad] acceleration: armed beyond this pitch (front, middle legs off)
-    alpha_dd_jump: float = 5.0        # [rad/s^2] acceleration: pitch acceleration rise that marks the stick
+    method: str = param("kinematic", "rear-toe stick from: the chain's toe speed (kinematic); the paper's "
+                        "pitch-acceleration rise (acceleration, Sec. V-C)", choices=METHODS, name="stiction_method")
+    contact_tolerance: float = param(0.02, "a rigid-model toe this close to the ground counts as touching", "m",
+                                     0.0, 0.1)
+    stick_sigmas: float = param(3.0, "kinematic: a toe speed within this many sigma of zero is at rest", "-",
+                                0.5, 10.0)
+    debounce: int = param(5, "kinematic: consecutive samples to switch stuck <-> sliding", "samples", 1, 50,
+                          name="stick_debounce")
+    #   A contact state counts once it has lasted 10 ms (five control periods; the model chosen acts a
+    #   period later; chosen by measurement, docs/MEASUREMENTS.md).
+    latched_debounce: int = param(12, "kinematic: sliding samples that end a stick reached with only the rear "
+                                  "legs down (the loaded leg's stick-slip chatter is shorter)", "samples", 1, 200)
+    #   24 ms, one period of a toe (leg_mass / 3) on its leg spring, 2 pi sqrt(m / k) = 23.5 ms, the cycle
+    #   of the loaded leg's stick-slip chatter (paper Sec. V-C).
+    arming_pitch: float = param(0.35, "acceleration: armed beyond this pitch (front, middle legs off)", "rad",
+                                0.0, 1.5)
+    alpha_dd_jump: float = param(5.0, "acceleration: pitch acceleration rise that marks the stick", "rad/s^2",
+                                 0.01, 1e4)
 
     def __post_init__(self):
-        if self.method not in METHODS:
-            raise ValueError(f"stiction method {self.method!r} must be one of {', '.join(METHODS)}")
+        validate(self)
 
 
 def chain(robot: RobotParams, pitch: float, pitch_rate: float, velocity, velocity_sigma: float,

@@ -22,6 +22,7 @@ import numpy as np
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import RobotParams, SurfaceParams
+from rhex_flip.spec import param, validate
 
 
 class Phase(enum.IntEnum):
@@ -93,43 +94,65 @@ class ThrustPolicy(Protocol):
 
 @dataclass(frozen=True)
 class FlipConfig:
-    """The machine's tuning. Angles in the paper's frame unless named phi."""
+    """The machine's tuning (thrust_optimizer's parameters). Angles in the paper's frame unless named phi."""
 
-    max_thrusts: int = 5
-    kp: float = 20.0                 # [N m/rad] leg PD stiffness per motor
-    kd: float = 0.5                  # [N m s/rad] leg PD damping per motor
-    pose_tolerance: float = 0.08     # [rad] Pose I reached when every leg is this close
-    pose_timeout: float = 1.0        # [s] give up reaching Pose I after this
-    preload_time: float = 0.04       # [s] Pose II: toes pressed into the ground before thrust
-    preload_angle: float = 0.06      # [rad] Pose II target past touch-down
-    impact_gamma_front: float = math.pi / 2  # front toe angle at impact: vertical leg
-    impact_clearance: float = 0.03   # [m] middle and rear toes this far above the ground at impact:
-    #   clear of the ground while the front legs compress (paper Sec. V-E: their premature contact
+    max_thrusts: int = param(5, "thrust phases before giving up", "", 1, 50)
+    kp: float = param(20.0, "leg PD stiffness per motor (poses, fall)", "N m/rad", 0.0, 200.0, name="leg_kp")
+    kd: float = param(0.5, "leg PD damping per motor", "N m s/rad", 0.0, 10.0, name="leg_kd")
+    pose_tolerance: float = param(0.08, "Pose I reached when every leg is this close", "rad", 0.0, 1.0,
+                                  lo_open=True, declared=False)
+    pose_timeout: float = param(1.0, "give up reaching Pose I after this", "s", 0.0, 60.0, lo_open=True,
+                                declared=False)
+    preload_time: float = param(0.04, "Pose II: toes pressed into the ground this long before thrust", "s",
+                                0.0, 1.0, declared=False)
+    preload_angle: float = param(0.06, "Pose II target past touch-down", "rad", 0.0, 1.0, declared=False)
+    impact_gamma_front: float = param(math.pi / 2, "front toe angle at impact (pi/2: vertical leg)", "rad",
+                                      0.0, math.pi, declared=False)
+    impact_clearance: float = param(0.03, "middle and rear toe clearance at front-leg impact; too small wastes "
+                                    "energy in premature contact", "m", 0.0, 0.1)
+    #   Clear of the ground while the front legs compress (paper Sec. V-E: their premature contact
     #   during compression does negative work); they reach down again on decompression.
-    descent_gain: float = 0.5        # [-] share of kp, kd for the descent PD: the legs whirling from the
-    #   thrust are brought to the pre-impact pose gently, since their reaction torque on the body
-    #   speeds up the fall (paper Sec. V-E, the "sharp drops" after each thrust).
-    reach_torque: float = 3.0        # [N m] per motor, on decompression: middle and rear legs not yet on
-    #   the ground are swung toes-down (negative tau; the reaction on the body is nose-up) to meet it.
-    flip_margin: float = 0.05        # [rad] past the tail-corner tip-over pitch -> FLIPPED
-    stand_phi: float = 0.0           # [rad] hip angle of the landing/standing pose after the flip
-    land_margin: float = 0.4         # [rad] FLIPPED is past the tip-over about the tail's ground corner,
-    #   but the body then rolls onto its 10 cm tail end face and must still tip over that face's far
-    #   corner (at pi - tip_over_pitch) to fall onto its belly. Until the pitch is this far past that
-    #   second tip-over the legs coast (no torque): braking the legs, still whirling at ~30 rad/s from
-    #   the thrust, hands their angular momentum (~0.35 N m s, ~0.5 rad/s of body pitch rate) to the
-    #   body nose-down and rocks it back onto its back.
-    push_after_flip: bool = True     # past FLIPPED, toes still down keep thrusting until land_pitch
-    land_gain: float = 0.5           # [-] share of kp, kd for the landing PD to the standing pose
-    rest_rate: float = 0.05          # [rad/s] |pitch rate| below this counts as at rest
-    stall_rate: float = 0.1          # [rad/s] a thrust whose pitch rate stays below this for stall_time has stalled
-    stall_time: float = 0.1          # [s] ... as has one whose T(q) stays empty that long: it ends (-> Apex)
-    contact_debounce: int = 3        # [samples] no leg touching this long ends a thrust (one sample is noise)
-    phase_timeout: float = 1.5       # [s] Ascent, Descent or Collision lasting longer aborts the attempt
-    min_apex_gain: float = 0.005     # [rad] an apex no higher than the last one + this ends the attempt
-    abort_pitch: float = -0.35       # [rad] nose-down beyond this aborts
-    stale_timeout: float = 0.05      # [s] a gap this long between measurements (or one going back in
-    #   time) aborts: torques computed from a stale state are not safe during a thrust.
+    descent_gain: float = param(0.5, "share of leg_kp, leg_kd during the fall; high gains yank whirling legs and "
+                                "take pitch momentum from the body", "-", 0.0, 2.0)
+    #   The legs whirling from the thrust are brought to the pre-impact pose gently, since their reaction
+    #   torque on the body speeds up the fall (paper Sec. V-E, the "sharp drops" after each thrust).
+    reach_torque: float = param(3.0, "per motor, on decompression: swings middle and rear toes down to the "
+                                "ground before the LP takes over", "N m", 0.0, 6.0)
+    #   Middle and rear legs not yet on the ground are swung toes-down (negative tau; the reaction on
+    #   the body is nose-up) to meet it.
+    flip_margin: float = param(0.05, "past the tail-corner tip-over pitch -> FLIPPED", "rad", 0.0, 1.0,
+                               declared=False)
+    stand_phi: float = param(0.0, "hip angle of the landing/standing pose after the flip", "rad", -2 * math.pi,
+                             2 * math.pi, declared=False)
+    land_margin: float = param(0.4, "past the end face's far-corner tip-over before the legs swing to the "
+                               "standing pose; braking them earlier rocks the robot back", "rad", 0.0, 1.5)
+    #   FLIPPED is past the tip-over about the tail's ground corner, but the body then rolls onto its
+    #   10 cm tail end face and must still tip over that face's far corner (at pi - tip_over_pitch) to
+    #   fall onto its belly. Until the pitch is this far past that second tip-over the legs coast (no
+    #   torque): braking the legs, still whirling at ~30 rad/s from the thrust, hands their angular
+    #   momentum (~0.35 N m s, ~0.5 rad/s of body pitch rate) to the body nose-down and rocks it back.
+    push_after_flip: bool = param(True, "past FLIPPED, toes still down keep thrusting until the land pitch",
+                                  declared=False)
+    land_gain: float = param(0.5, "share of leg_kp, leg_kd for the landing PD", "-", 0.0, 2.0)
+    rest_rate: float = param(0.05, "|pitch rate| below this counts as at rest", "rad/s", 0.0, 10.0,
+                             declared=False)
+    stall_rate: float = param(0.1, "a thrust whose pitch rate stays below this for stall_time has stalled",
+                              "rad/s", 0.0, 10.0, declared=False)
+    stall_time: float = param(0.1, "... as has one whose T(q) stays empty that long: it ends (-> Apex)", "s",
+                              0.0, 10.0, declared=False)
+    contact_debounce: int = param(3, "no leg touching this long ends a thrust (one sample is noise)", "samples",
+                                  1, 100, declared=False)
+    phase_timeout: float = param(1.5, "Ascent, Descent or Collision lasting longer aborts the attempt", "s",
+                                 0.0, 60.0, lo_open=True, declared=False)
+    min_apex_gain: float = param(0.005, "an apex no higher than the last one + this ends the attempt", "rad",
+                                 0.0, 1.0, declared=False)
+    abort_pitch: float = param(-0.35, "nose-down beyond this aborts", "rad", -math.pi, 0.0, declared=False)
+    stale_timeout: float = param(0.05, "a gap between measurements this long aborts the attempt", "s",
+                                 0.004, 1.0)
+    #   ... as does one going back in time: torques computed from a stale state are not safe during a thrust.
+
+    def __post_init__(self):
+        validate(self)
 
 
 @dataclass

@@ -18,7 +18,7 @@ state machine holds safely.
 """
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -26,12 +26,9 @@ from rhex_flip.model import dynamics as dyn
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model import thrust_lp as lp
 from rhex_flip.model.params import RobotParams, SurfaceParams
-from rhex_flip.model.validate import ModelInputError
+from rhex_flip.spec import ParameterError, param, validate
 
 from .flip_machine import Measurement, Phase, ThrustCommand
-
-# [N] F_zc >= this in both tail constraints: the paper's F_zc >= 0 (eq. 15).
-DEFAULT_TAIL_FORCE_MARGIN = 0.0
 
 # HipTorque.MODEL_* and ACTIVE_* values (rhex_flip_msgs/msg/HipTorque.msg).
 MODEL_CODE = {dyn.Contact.FREE: 1, dyn.Contact.SLIDING: 2, dyn.Contact.STUCK_REAR: 3}
@@ -40,16 +37,27 @@ ACTIVE_BIT = {"tau_1>=min": 1, "tau_2>=min": 2, "tau_3>=min": 4, "tau_1<=max": 8
               "F_zc,spring>=0": 1024}
 
 
-class MaxThrust:
-    """ThrustPolicy: tau* = argmax alpha_dd over T(q), by lp.solve(method)."""
+@dataclass(frozen=True)
+class MaxThrustConfig:
+    """The thrust policy's settings (thrust_optimizer's parameters)."""
 
-    def __init__(self, robot: RobotParams, surface: SurfaceParams, method: str = "geometric",
-                 tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN, spring_aware: bool = True):
-        if method not in lp.METHODS:
-            raise ValueError(f"LP method {method!r} must be one of {', '.join(lp.METHODS)}")
-        self.robot, self.surface, self.method = robot, surface, method
-        self.tail_force_margin = tail_force_margin
-        self.spring_aware = spring_aware   # False: the paper's rigid model alone
+    method: str = param("geometric", "LP solver", choices=lp.METHODS, name="lp_method")
+    tail_force_margin: float = param(
+        0.0, "the LP keeps the tail normal force above this in the rigid and in the spring-loaded model "
+        "(0: the paper's F_zc >= 0); too high and no thrust can flip", "N", 0.0, 80.0)
+    spring_aware: bool = param(
+        True, "keep the tail down also with the legs' measured spring forces (false: the paper's rigid model "
+        "alone, whose tail constraint the compliant legs defeat)")
+
+    def __post_init__(self):
+        validate(self)
+
+
+class MaxThrust:
+    """ThrustPolicy: tau* = argmax alpha_dd over T(q), by lp.solve(config.method)."""
+
+    def __init__(self, robot: RobotParams, surface: SurfaceParams, config: MaxThrustConfig = MaxThrustConfig()):
+        self.robot, self.surface, self.cfg = robot, surface, config
 
     def begin(self, m: Measurement, phase: Phase) -> None:
         pass
@@ -65,8 +73,8 @@ class MaxThrust:
                                      contact_model=MODEL_CODE[contact])
             lo, hi = lp.torque_box(self.robot, self.surface, m.pair_speed(), m.battery_voltage)
             problem = self._tail_constraints(lp.thrust_problem(model, lo, hi), m, gamma, active, contact)
-            res = lp.solve(problem, self.method)
-        except ModelInputError as exc:
+            res = lp.solve(problem, self.cfg.method)
+        except ParameterError as exc:
             return ThrustCommand(np.zeros(3), ok=False, status=f"bad input: {exc}", contact_model=MODEL_CODE[contact])
         if not res.ok:
             return ThrustCommand(np.zeros(3), ok=False, status=res.status.value, contact_model=MODEL_CODE[contact],
@@ -82,13 +90,13 @@ class MaxThrust:
         if "F_zc>=0" not in problem.names:
             return problem
         g0 = problem.g0.copy()
-        g0[problem.names.index("F_zc>=0")] -= self.tail_force_margin
-        if not self.spring_aware or m.compression is None:
+        g0[problem.names.index("F_zc>=0")] -= self.cfg.tail_force_margin
+        if not self.cfg.spring_aware or m.compression is None:
             return replace(problem, g0=g0)
         touching = np.asarray(m.in_contact, dtype=bool) | active
         spring = dyn.spring_loaded(self.robot, self.surface, m.pitch, m.pitch_rate, gamma, touching,
                                    np.nan_to_num(m.compression), contact is dyn.Contact.STUCK_REAR)
         offset, gain = spring.row("F_zc")
         gain = np.where(problem.fixed, 0.0, gain)   # torques fixed at 0 (legs in flight, passive legs) add nothing
-        return replace(problem, G=np.vstack((problem.G, gain)), g0=np.append(g0, offset - self.tail_force_margin),
+        return replace(problem, G=np.vstack((problem.G, gain)), g0=np.append(g0, offset - self.cfg.tail_force_margin),
                        names=problem.names + ("F_zc,spring>=0",))

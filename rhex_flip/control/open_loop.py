@@ -7,10 +7,12 @@ pitch, which the state machine handles. No model, no tail-contact constraint.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from rhex_flip.model import kinematics as kin
+from rhex_flip.spec import param, validate
 
 from .flip_machine import Measurement, Phase, ThrustCommand
 
@@ -18,13 +20,24 @@ from .flip_machine import Measurement, Phase, ThrustCommand
 @dataclass(frozen=True)
 class SweepConfig:
     """One sweep for every thrust; the defaults are the choice of bench.open_loop_tuning (the paper's rule)."""
-    speed: float = 40.0    # [rad/s] sweep rate of the leg angle (toes pushed backward: phi decreasing)
-    angle: float = 2.5     # [rad] sweep length, after which the reference holds
-    kp: float = 20.0       # [N m/rad] per motor
-    kd: float = 0.5        # [N m s/rad] per motor
-    pair_speed_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)  # [-] per pair (rear, middle, front)
-    #   factor on speed and angle (the sweep lasts angle/speed for every pair)
-    pair_gain_scale: tuple[float, float, float] = (0.05, 1.0, 1.0)  # [-] per pair factor on kp and kd
+
+    PREFIX: ClassVar[str] = "open_loop."
+
+    speed: float = param(40.0, "open-loop leg sweep rate (toes pushed backward: phi decreasing)", "rad/s",
+                         0.1, 50.0, name="sweep_speed")
+    angle: float = param(2.5, "open-loop sweep length, after which the reference holds", "rad", 0.1, 6.3,
+                         name="sweep_angle")
+    kp: float = param(20.0, "open-loop PD stiffness per motor", "N m/rad", 0.0, 200.0)
+    kd: float = param(0.5, "open-loop PD damping per motor", "N m s/rad", 0.0, 10.0)
+    pair_speed_scale: tuple[float, float, float] = param(
+        (1.0, 1.0, 1.0), "per pair factor on speed and angle (the sweep lasts angle/speed for every pair)", "-",
+        0.0, 10.0, size=3, items="rear, middle, front", declared=False)
+    pair_gain_scale: tuple[float, float, float] = param(
+        (0.05, 1.0, 1.0), "per pair factor on kp and kd", "-", 0.0, 10.0, size=3, items="rear, middle, front",
+        declared=False)
+
+    def __post_init__(self):
+        validate(self)
 
 
 class OpenLoopSweep:

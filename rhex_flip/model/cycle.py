@@ -14,12 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rhex_flip.spec import ParameterError, check, vector
+
 from . import kinematics as kin
 from .dynamics import OPERATING_REGION, Contact, FlipModel, ModelStatus, Sliding, build, check_sliding
 from .motor import duty_from_torque
-from .params import RobotParams, SurfaceParams
+from .params import RobotParams, SurfaceParams, check_params
 from .thrust_lp import METHODS, LPStatus, ThrustProblem, ThrustResult, solve, thrust_problem, torque_box
-from .validate import ModelInputError, params as check_params, scalar, vector
 
 
 @dataclass(frozen=True)
@@ -57,20 +58,20 @@ class CycleResult:
 
 def _state(state) -> tuple:
     if not isinstance(state, MeasuredState):
-        raise ModelInputError(f"input 'state' must be a MeasuredState, got {type(state).__name__}")
-    return (scalar("alpha", state.alpha, -math.pi, math.pi), scalar("alpha_dot", state.alpha_dot, -200.0, 200.0),
+        raise ParameterError(f"input 'state' must be a MeasuredState, got {type(state).__name__}")
+    return (check("alpha", state.alpha, -math.pi, math.pi), check("alpha_dot", state.alpha_dot, -200.0, 200.0),
             vector("phi", state.phi, 3, -4.0 * math.pi, 4.0 * math.pi),
-            vector("phi_dot", state.phi_dot, 3, -1000.0, 1000.0), scalar("v_s", state.v_s, 1e-3, 100.0))
+            vector("phi_dot", state.phi_dot, 3, -1000.0, 1000.0), check("v_s", state.v_s, 1e-3, 100.0))
 
 
 def _com_height(robot: RobotParams, contact: Contact, alpha: float, z_b, tol: float) -> float:
     if contact is not Contact.FREE:
         return kin.com_from_tail(robot, alpha)[1]
     if z_b is None:
-        raise ModelInputError("input 'z_b' is required with Contact.FREE (the tail is off the ground)")
-    z_b = scalar("z_b", z_b, -10.0, 10.0)
+        raise ParameterError("input 'z_b' is required with Contact.FREE (the tail is off the ground)")
+    z_b = check("z_b", z_b, -10.0, 10.0)
     if kin.body_clearance(robot, alpha, z_b) < -tol:
-        raise ModelInputError(f"input 'z_b' = {z_b} puts the body below the ground at alpha = {alpha} (eq. 1)")
+        raise ParameterError(f"input 'z_b' = {z_b} puts the body below the ground at alpha = {alpha} (eq. 1)")
     return z_b
 
 
@@ -95,9 +96,9 @@ def maximal_thrust(robot: RobotParams, surface: SurfaceParams, state: MeasuredSt
     check_params(robot, surface)
     alpha, alpha_dot, phi, phi_dot, v_s = _state(state)
     if not isinstance(contact, Contact):
-        raise ModelInputError(f"input 'contact' = {contact!r} must be a Contact")
+        raise ParameterError(f"input 'contact' = {contact!r} must be a Contact")
     if method not in METHODS:
-        raise ModelInputError(f"input 'method' = {method!r} must be one of {', '.join(METHODS)}")
+        raise ParameterError(f"input 'method' = {method!r} must be one of {', '.join(METHODS)}")
     gamma = kin.toe_angles(alpha, phi)
     gamma_dot = -alpha_dot - phi_dot
     z_b = _com_height(robot, contact, alpha, state.z_b, contact_tol)

@@ -27,9 +27,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from rhex_flip.spec import ParameterError, check, vector
+
 from . import kinematics as kin
-from .params import RobotParams, SurfaceParams
-from .validate import ModelInputError, params as check_params, scalar, vector
+from .params import RobotParams, SurfaceParams, check_params
+
 
 GRAVITY = 9.81      # [m/s^2]: the one value of g (model, estimator, MuJoCo world)
 COND_MAX = 1e10     # 1-norm condition number of A above which it counts as singular
@@ -60,7 +62,7 @@ class Sliding:
 
     def __post_init__(self):
         if self.tail not in (-1, 1) or len(self.toes) != 3 or any(t not in (-1, 1) for t in self.toes):
-            raise ModelInputError(f"input 'sliding' = {self!r}: directions must be +1 or -1 (tail, 3 toes)")
+            raise ParameterError(f"input 'sliding' = {self!r}: directions must be +1 or -1 (tail, 3 toes)")
 
 
 # The flip's operating region (Sec. III-G): body and rear toes forward, front four toes backward.
@@ -125,13 +127,13 @@ class FlipModel:
 def _inputs(robot, surface, alpha, alpha_dot, gamma, in_contact, sliding):
     check_params(robot, surface)
     if not isinstance(sliding, Sliding):
-        raise ModelInputError(f"input 'sliding' must be a Sliding, got {type(sliding).__name__}")
-    alpha = scalar("alpha", alpha, -math.pi, math.pi)
-    alpha_dot = scalar("alpha_dot", alpha_dot, -200.0, 200.0)
+        raise ParameterError(f"input 'sliding' must be a Sliding, got {type(sliding).__name__}")
+    alpha = check("alpha", alpha, -math.pi, math.pi)
+    alpha_dot = check("alpha_dot", alpha_dot, -200.0, 200.0)
     gamma = vector("gamma", gamma, 3, -math.pi, math.pi)
     contact = np.asarray(in_contact)
     if contact.shape != (3,) or contact.dtype != bool:
-        raise ModelInputError(f"input 'in_contact' = {in_contact!r} must be 3 booleans (rear, middle, front)")
+        raise ParameterError(f"input 'in_contact' = {in_contact!r} must be 3 booleans (rear, middle, front)")
     return alpha, alpha_dot, gamma, contact
 
 
@@ -377,7 +379,7 @@ def build(robot: RobotParams, surface: SurfaceParams, contact: Contact, alpha, a
           sliding: Sliding = OPERATING_REGION) -> FlipModel:
     """The model of ``contact`` at this state (dispatch to the three functions above)."""
     if not isinstance(contact, Contact):
-        raise ModelInputError(f"input 'contact' = {contact!r} must be a Contact")
+        raise ParameterError(f"input 'contact' = {contact!r} must be a Contact")
     return BUILDERS[contact](robot, surface, alpha, alpha_dot, gamma, in_contact, sliding)
 
 
@@ -396,7 +398,7 @@ def check_sliding(robot: RobotParams, model: FlipModel, alpha, alpha_dot, gamma,
         y_t_dot = kin.tail_velocity_stuck_rear(robot, alpha, alpha_dot, gamma, gamma_dot)
     if y_t_dot is None:
         return model
-    y_t_dot = scalar("y_t_dot", y_t_dot, -100.0, 100.0)
+    y_t_dot = check("y_t_dot", y_t_dot, -100.0, 100.0)
     problems = []
     if model.tail_contact and y_t_dot * sliding.tail < -v_tol:
         problems.append(f"tail assumed sliding {'forward' if sliding.tail > 0 else 'backward'}, "

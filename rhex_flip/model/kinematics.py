@@ -22,8 +22,9 @@ import math
 
 import numpy as np
 
+from rhex_flip.spec import ParameterError, check, vector
+
 from .params import RobotParams
-from .validate import ModelInputError, scalar, vector
 
 _TWO_PI = 2.0 * math.pi
 
@@ -144,8 +145,8 @@ def pitch_from_leg(p: RobotParams, leg: int, phi: float) -> float | None:
     below its hip.
     """
     if leg not in (0, 1, 2):
-        raise ModelInputError(f"input 'leg' = {leg!r} must be 0 (rear), 1 (middle) or 2 (front)")
-    phi = scalar("phi", phi)
+        raise ParameterError(f"input 'leg' = {leg!r} must be 0 (rear), 1 (middle) or 2 (front)")
+    phi = check("phi", phi)
     reach, r = p.l - p.toe_radius, p.toe_radius
     a_coef = p.d + p.leg_offsets[leg] - reach * math.sin(phi)
     b_coef = p.h + reach * math.cos(phi)

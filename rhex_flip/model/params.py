@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import yaml
 
+from rhex_flip.spec import ParameterError, check, check_keys, required, validate
 
-class ParameterError(ValueError):
-    """A parameter is missing, malformed or out of its allowed range."""
+__all__ = ["ParameterError", "RobotParams", "SurfaceParams", "check_params", "config_dir", "load_robot",
+           "load_surface", "read_ros_parameters", "surface_path"]
 
 
 def config_dir() -> Path:
@@ -57,119 +59,64 @@ def read_ros_parameters(path: str | os.PathLike, section: str) -> dict:
     return merged
 
 
-def _check(name: str, value, lo: float, hi: float, *, lo_open=False, hi_open=False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"parameter '{name}' = {value!r} is not a number") from None
-    below = v <= lo if lo_open else v < lo
-    above = v >= hi if hi_open else v > hi
-    if not math.isfinite(v) or below or above:
-        lb = "(" if lo_open else "["
-        rb = ")" if hi_open else "]"
-        raise ParameterError(f"parameter '{name}' = {value!r} is outside the allowed range {lb}{lo}, {hi}{rb}")
-    return v
-
-
-def _triple(name: str, value, lo: float, hi: float, **kw) -> tuple[float, float, float]:
-    if not isinstance(value, (list, tuple)) or len(value) != 3:
-        raise ParameterError(f"parameter '{name}' = {value!r} must be a list of 3 numbers (rear, middle, front)")
-    return tuple(_check(f"{name}[{i}]", v, lo, hi, **kw) for i, v in enumerate(value))
-
-
-INF = float("inf")
-
-# name: (lo, hi, lo_open, hi_open); each range says what is physically sane.
-_ROBOT_RANGES = {
-    "d": (0.0, 2.0, True, False),
-    "h": (0.0, 1.0, True, False),
-    "width": (0.0, 2.0, True, False),
-    "m": (0.0, 100.0, True, False),
-    "I": (0.0, 100.0, True, False),
-    "l": (0.0, 1.0, True, False),
-    "leg_mass": (0.0, 10.0, False, False),
-    "leg_stiffness": (0.0, 1e6, True, False),
-    "leg_lateral_offset": (0.0, 2.0, False, False),
-    "r_d": (0.0, 100.0, False, False),
-    "r_a": (0.0, 100.0, True, False),
-    "K_s": (0.0, 1e4, True, False),
-    "K_tau": (0.0, 10.0, True, False),
-    "m_g": (0.0, 1.0, True, False),
-    "h_g": (0.0, 1.0, True, False),
-    "motors_per_pair": (1, 4, False, False),
-    "rotor_inertia": (0.0, 1.0, False, False),
-    "v_nominal": (0.0, 100.0, True, False),
-    "toe_radius": (0.0, 0.1, False, False),
-    "gyro_noise_density": (0.0, 1.0, False, False),
-    "gyro_bias_sigma": (0.0, 10.0, False, False),
-    "gyro_bias_walk": (0.0, 1.0, False, False),
-    "accel_noise_density": (0.0, 10.0, False, False),
-    "accel_bias_sigma": (0.0, 10.0, False, False),
-    "accel_bias_walk": (0.0, 10.0, False, False),
-    "accel_range": (0.0, 1e4, True, False),
-    "encoder_counts_per_motor_rev": (1, 10_000_000, False, False),
-    "battery_noise": (0.0, 10.0, False, False),
-}
-ROBOT_INTEGERS = ("motors_per_pair", "encoder_counts_per_motor_rev")  # robot keys that are whole numbers
-
-
 @dataclass(frozen=True)
 class RobotParams:
-    """RHex 1.5 constants: Table II (planar model), Table III (motors), legs."""
+    """RHex 1.5 constants: Table II (planar model), Table III (motors), legs, sensors (config/robot.yaml).
 
-    d: float
-    h: float
-    width: float
-    leg_offsets: tuple[float, float, float]
-    m: float
-    I: float  # noqa: E741 - the paper's symbol
-    l: float  # noqa: E741 - the paper's symbol
-    leg_mass: float
-    leg_stiffness: float
-    leg_lateral_offset: float
-    r_d: float
-    r_a: float
-    K_s: float
-    K_tau: float
-    m_g: float
-    h_g: float
-    motors_per_pair: int
-    rotor_inertia: float
-    v_nominal: float
-    toe_radius: float
-    gyro_noise_density: float
-    gyro_bias_sigma: float
-    gyro_bias_walk: float
-    accel_noise_density: float
-    accel_bias_sigma: float
-    accel_bias_walk: float
-    accel_range: float
-    encoder_counts_per_motor_rev: int
-    battery_noise: float
+    Each range says what is physically sane, not what is recommended.
+    """
+
+    PREFIX: ClassVar[str] = "robot."
+
+    # Table II: planar model
+    d: float = required("half body length (nose at +d, tail at -d)", "m", 0.0, 2.0, lo_open=True)
+    h: float = required("half body height (midline to contact face)", "m", 0.0, 1.0, lo_open=True)
+    width: float = required("body width", "m", 0.0, 2.0, lo_open=True)
+    leg_offsets: tuple[float, float, float] = required(
+        "hip positions along the midline, ordered, within [-d, d]", "m", size=3, items="rear, middle, front")
+    m: float = required("total robot mass (legs included)", "kg", 0.0, 100.0, lo_open=True)
+    I: float = required("pitch inertia about the COM", "kg m^2", 0.0, 100.0, lo_open=True)  # noqa: E741
+    l: float = required("leg length, hip axis to toe", "m", 0.0, 1.0, lo_open=True)  # noqa: E741
+    # legs
+    leg_mass: float = required("mass per leg", "kg", 0.0, 10.0)
+    leg_stiffness: float = required("radial compliance per leg", "N/m", 0.0, 1e6, lo_open=True)
+    leg_lateral_offset: float = required("hip plane offset from the sagittal plane (3D sim only)", "m", 0.0, 2.0)
+    # Table III: hip motors
+    r_d: float = required("amplifier (drive) resistance", "ohm", 0.0, 100.0)
+    r_a: float = required("armature resistance", "ohm", 0.0, 100.0, lo_open=True)
+    K_s: float = required("motor speed constant", "rad/(V s)", 0.0, 1e4, lo_open=True)
+    K_tau: float = required("motor torque constant", "N m/A", 0.0, 10.0, lo_open=True)
+    m_g: float = required("gear ratio, leg rev per motor rev", "-", 0.0, 1.0, lo_open=True)
+    h_g: float = required("gear efficiency", "-", 0.0, 1.0, lo_open=True)
+    motors_per_pair: int = required("motors per planar leg pair (one per leg)", "", 1, 4)
+    rotor_inertia: float = required("rotor inertia at the motor shaft", "kg m^2", 0.0, 1.0)
+    v_nominal: float = required("nominal battery voltage", "V", 0.0, 100.0, lo_open=True)
+    toe_radius: float = required("toe sphere radius, below h and l; its far surface is at l from the hip",
+                                 "m", 0.0, 0.1)
+    # sensors: data-sheet figures
+    gyro_noise_density: float = required("gyro white noise density", "rad/s/sqrt(Hz)", 0.0, 1.0)
+    gyro_bias_sigma: float = required("gyro turn-on bias, 1-sigma", "rad/s", 0.0, 10.0)
+    gyro_bias_walk: float = required("gyro bias random walk", "rad/s/sqrt(s)", 0.0, 1.0)
+    accel_noise_density: float = required("accelerometer white noise density", "m/s^2/sqrt(Hz)", 0.0, 10.0)
+    accel_bias_sigma: float = required("accelerometer turn-on bias, 1-sigma", "m/s^2", 0.0, 10.0)
+    accel_bias_walk: float = required("accelerometer bias random walk", "m/s^2/sqrt(s)", 0.0, 10.0)
+    accel_range: float = required("accelerometer saturation per axis", "m/s^2", 0.0, 1e4, lo_open=True)
+    encoder_counts_per_motor_rev: int = required("hip encoder counts per motor revolution", "", 1, 10_000_000)
+    battery_noise: float = required("battery voltage measurement noise", "V", 0.0, 10.0)
+
+    def __post_init__(self):
+        validate(self)
+        if self.toe_radius >= min(self.h, self.l):
+            raise ParameterError(f"parameter 'robot.toe_radius' = {self.toe_radius} must be below robot.h = {self.h}")
+        offs = tuple(check(f"robot.leg_offsets[{i}]", v, -self.d, self.d, what="parameter")
+                     for i, v in enumerate(self.leg_offsets))
+        if not offs[0] < offs[1] < offs[2]:
+            raise ParameterError(f"parameter 'robot.leg_offsets' = {list(offs)} must be ordered rear < middle < front")
 
     @classmethod
     def from_dict(cls, values: dict) -> "RobotParams":
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - names)
-        if unknown:
-            raise ParameterError(f"unknown robot parameter(s): {', '.join(unknown)}")
-        missing = sorted(names - set(values))
-        if missing:
-            raise ParameterError(f"missing robot parameter(s): {', '.join(missing)}")
-        out = {}
-        for name, (lo, hi, lo_open, hi_open) in _ROBOT_RANGES.items():
-            out[name] = _check(f"robot.{name}", values[name], lo, hi, lo_open=lo_open, hi_open=hi_open)
-        for name in ROBOT_INTEGERS:
-            if out[name] != int(out[name]):
-                raise ParameterError(f"parameter 'robot.{name}' = {values[name]!r} must be an integer")
-            out[name] = int(out[name])
-        if out["toe_radius"] >= min(out["h"], out["l"]):
-            raise ParameterError(f"parameter 'robot.toe_radius' = {out['toe_radius']} must be below robot.h = {out['h']}")
-        offs = _triple("robot.leg_offsets", values["leg_offsets"], -out["d"], out["d"])
-        if not offs[0] < offs[1] < offs[2]:
-            raise ParameterError(f"parameter 'robot.leg_offsets' = {list(offs)} must be ordered rear < middle < front")
-        out["leg_offsets"] = offs
-        return cls(**out)
+        check_keys(cls, values, "robot")
+        return cls(**values)
 
     @property
     def encoder_resolution(self) -> float:
@@ -182,37 +129,36 @@ class RobotParams:
         return self.r_a + self.r_d
 
 
-_SURFACE_RANGES = {
-    "mu_t": (0.0, 2.0, True, True),
-    "mu_b": (0.0, 2.0, True, True),
-    "k_r": (0.0, 1.0, False, False),
-}
-
-
 @dataclass(frozen=True)
 class SurfaceParams:
-    """Per-surface values: friction, restitution, torque scale."""
+    """Per-surface values: friction, restitution, torque scale (config/surfaces/*.yaml)."""
 
-    name: str
-    mu_t: float
-    mu_b: float
-    k_r: float
-    torque_scale: tuple[float, float, float]
+    PREFIX: ClassVar[str] = "surface."
+
+    name: str = required("surface name")
+    mu_t: float = required("toe-ground Coulomb friction", "-", 0.0, 2.0, lo_open=True, hi_open=True)
+    mu_b: float = required("body-ground Coulomb friction", "-", 0.0, 2.0, lo_open=True, hi_open=True)
+    k_r: float = required("front-leg impact restitution, eq. (16)", "-", 0.0, 1.0)
+    torque_scale: tuple[float, float, float] = required(
+        "per pair factor on the torque limits (14)", "-", 0.0, 1.0, lo_open=True, size=3,
+        items="rear, middle, front")
+
+    def __post_init__(self):
+        validate(self)
 
     @classmethod
     def from_dict(cls, values: dict) -> "SurfaceParams":
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - names)
-        if unknown:
-            raise ParameterError(f"unknown surface parameter(s): {', '.join(unknown)}")
-        missing = sorted(names - set(values))
-        if missing:
-            raise ParameterError(f"missing surface parameter(s): {', '.join(missing)}")
-        out = {"name": str(values["name"])}
-        for name, (lo, hi, lo_open, hi_open) in _SURFACE_RANGES.items():
-            out[name] = _check(f"surface.{name}", values[name], lo, hi, lo_open=lo_open, hi_open=hi_open)
-        out["torque_scale"] = _triple("surface.torque_scale", values["torque_scale"], 0.0, 1.0, lo_open=True)
-        return cls(**out)
+        check_keys(cls, values, "surface")
+        return cls(**{**values, "name": str(values["name"])})
+
+
+def check_params(robot, surface=None) -> None:
+    """Refuse objects that are not validated RobotParams / SurfaceParams (model inputs)."""
+    if not isinstance(robot, RobotParams):
+        raise ParameterError(f"input 'robot' must be a RobotParams (params.load_robot), got {type(robot).__name__}")
+    if surface is not None and not isinstance(surface, SurfaceParams):
+        raise ParameterError(
+            f"input 'surface' must be a SurfaceParams (params.load_surface), got {type(surface).__name__}")
 
 
 def load_robot(path: str | os.PathLike | None = None) -> RobotParams:
@@ -235,12 +181,3 @@ def load_surface(name_or_path: str | os.PathLike) -> SurfaceParams:
     p = Path(name_or_path)
     path = p if p.suffix in (".yaml", ".yml") else surface_path(str(name_or_path))
     return SurfaceParams.from_dict(read_ros_parameters(path, "surface"))
-
-
-def ranges(section: str) -> dict:
-    """The validation table of 'robot' or 'surface': name -> (lo, hi, lo_open, hi_open).
-
-    Nodes declare their ROS parameters with these ranges so that the ROS
-    descriptor and the core's validation can never disagree.
-    """
-    return {"robot": _ROBOT_RANGES, "surface": _SURFACE_RANGES}[section]

@@ -30,10 +30,11 @@ from functools import lru_cache
 
 import numpy as np
 
+from rhex_flip.spec import ParameterError, check, vector
+
 from .dynamics import Affine, FlipModel
 from .motor import pair_torque_limits
 from .params import RobotParams, SurfaceParams
-from .validate import ModelInputError, scalar, vector
 
 ZERO_COEF = 1e-12    # |c_k| below this times max|c| counts as "alpha_dd independent of tau_k"
 FEAS_TOL = 1e-9      # relative feasibility tolerance of the geometric solver
@@ -82,17 +83,17 @@ class ThrustResult:
 def torque_box(robot: RobotParams, surface: SurfaceParams, phi_dot, v_s) -> tuple[np.ndarray, np.ndarray]:
     """Per-pair limits (14) at hip speeds phi_dot (3,) and battery voltage v_s, times torque_scale."""
     phi_dot = vector("phi_dot", phi_dot, 3, -1000.0, 1000.0)
-    v_s = scalar("v_s", v_s, 1e-3, 100.0)
+    v_s = check("v_s", v_s, 1e-3, 100.0)
     return pair_torque_limits(robot, phi_dot, v_s, surface.torque_scale)
 
 
 def thrust_problem(model: FlipModel, lo, hi) -> ThrustProblem:
     """Definition 1 for a model (status OK) and a torque box: objective and constraints from v(tau)."""
     if not isinstance(model, FlipModel) or model.v is None:
-        raise ModelInputError("input 'model' must be a FlipModel with a solution (status OK)")
+        raise ParameterError("input 'model' must be a FlipModel with a solution (status OK)")
     lo, hi = vector("lo", lo), vector("hi", hi)
     if (lo > hi).any():
-        raise ModelInputError(f"input 'lo' = {lo.tolist()} exceeds 'hi' = {hi.tolist()}")
+        raise ParameterError(f"input 'lo' = {lo.tolist()} exceeds 'hi' = {hi.tolist()}")
     v = model.v
     rows = [i for i in range(3) if model.in_contact[i]]
     names = [f"F_{i + 1}>=0" for i in rows]
@@ -337,9 +338,9 @@ def _active(pr: ThrustProblem, tau) -> tuple[str, ...]:
 def solve(problem: ThrustProblem, method: str = "geometric") -> ThrustResult:
     """tau* of Definition 2 by ``method`` ("geometric", "osqp" or "highs")."""
     if method not in _BACKENDS:
-        raise ModelInputError(f"input 'method' = {method!r} must be one of {', '.join(METHODS)}")
+        raise ParameterError(f"input 'method' = {method!r} must be one of {', '.join(METHODS)}")
     if not isinstance(problem, ThrustProblem):
-        raise ModelInputError("input 'problem' must be a ThrustProblem (thrust_problem())")
+        raise ParameterError("input 'problem' must be a ThrustProblem (thrust_problem())")
     t0 = time.perf_counter()
     backend = _BACKENDS[method]
     pr = problem

@@ -5,6 +5,7 @@ imu_tools): integrates each raw IMU sample's gyro, resets pitch from the leg
 kinematics after collisions (joint_states + rhex_flip.model.kinematics).
 """
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import rclpy
@@ -14,44 +15,32 @@ from sensor_msgs.msg import Imu, JointState
 
 from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
 from rhex_flip.model import kinematics as kin
-from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, declare, declare_robot, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampSync
+from rhex_flip.spec import param, validate
 from rhex_flip_msgs.msg import Attitude
 
 NOMINAL_DT = 0.002
+
+
+@dataclass(frozen=True)
+class AttitudeEstimatorSettings:
+    """The node's own parameters (the estimator's are AttitudeConfig)."""
+
+    world_frame: str = param("odom", "frame of the published orientation")
+
+    def __post_init__(self):
+        validate(self)
 
 
 class AttitudeEstimatorNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("attitude_estimator", **node_kwargs)
         self.robot = declare_robot(self)
-        d = AttitudeConfig()
-        cfg = AttitudeConfig(
-            rest_gyro=declare(self, "rest_gyro", d.rest_gyro, "[rad/s] RMS gyro deviation that counts as rest; "
-                              "too high learns motion into the bias", 1e-4, 1.0),
-            rest_accel=declare(self, "rest_accel", d.rest_accel, "[m/s^2] accel steadiness that counts as rest", 1e-3, 5.0),
-            rest_time=declare(self, "rest_time", d.rest_time, "[s] rest before the bias is learnt", 0.0, 10.0),
-            bias_time_constant=declare(self, "bias_time_constant", d.bias_time_constant,
-                                       "[s] gyro bias low-pass time constant at rest", 0.01, 100.0),
-            accel_cutoff=declare(self, "accel_cutoff", d.accel_cutoff,
-                                 "[Hz] pitch acceleration filter cut-off; the stiction detector reads it", 1.0, 200.0),
-            impact_accel=declare(self, "impact_accel", d.impact_accel,
-                                 "[m/s^2] accelerometer norm that marks a collision", 10.0, 500.0),
-            reset_window=declare(self, "reset_window", d.reset_window,
-                                 "[rad] kinematic pitch farther than this from the estimate is refused", 0.0, 1.0),
-            reset_hold=declare(self, "reset_hold", d.reset_hold, "[s] resets allowed this long after an impact", 0.0, 1.0),
-            falling_rate=declare(self, "falling_rate", d.falling_rate,
-                                 "[rad/s] pitch rate below which the body is falling (before a collision)", -20.0, 0.0),
-            impact_window=declare(self, "impact_window", d.impact_window,
-                                  "[s] how recent the fall must be for an accelerometer spike to be a collision",
-                                  0.0, 1.0),
-            impact_pitch_sigma=declare(self, "impact_pitch_sigma", d.impact_pitch_sigma,
-                                       "[rad] 1-sigma of the kinematic pitch at a collision (weights the reset)",
-                                       1e-6, 1.0),
-        )
+        cfg = declare_config(self, AttitudeConfig)
         self.gyro_noise = self.robot.gyro_noise_density   # for the published covariances (robot.yaml)
-        self.frame = declare(self, "world_frame", "odom", "frame of the published orientation")
+        self.frame = declare_config(self, AttitudeEstimatorSettings).world_frame
         self.est = AttitudeEstimator(cfg, robot=self.robot)
         self.diag = Diagnostics(self, "attitude")
         self.pub_imu = self.create_publisher(Imu, "imu/data", 10)

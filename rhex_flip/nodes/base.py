@@ -1,12 +1,14 @@
-"""What every rhex_flip node shares: declared parameters, diagnostics, main().
+"""What every rhex_flip node shares: parameters declared from the core's specs, diagnostics, main().
 
-Parameters are declared with descriptors (description with unit, range); a
-value out of range stops the node at start with a message naming the
-parameter and the range. Robot and surface constants are declared from the
-same tables the core validates with (rhex_flip.model.params).
+A node's parameters are the fields of core config dataclasses (rhex_flip.spec):
+declare_config declares them with descriptors (description with unit,
+range, read-only) and returns the config the core validated, so a bad value
+stops the node at start with the message the core gives (naming the parameter
+and the range), and a run-time change the spec refuses is refused with it.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -14,105 +16,153 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
+from rhex_flip import spec
 from rhex_flip.model import params as P
+from rhex_flip.spec import ParameterError, param
+
+_TYPES = {"bool": Parameter.Type.BOOL, "int": Parameter.Type.INTEGER, "float": Parameter.Type.DOUBLE,
+          "str": Parameter.Type.STRING, "vector": Parameter.Type.DOUBLE_ARRAY}
+_RANGE_LIMIT = 1e300  # a one-sided range's open end in the descriptor
 
 
 class StartupError(RuntimeError):
     """The node cannot start: a parameter or file is invalid."""
 
 
-def declare(node: Node, name: str, default, description: str, lo=None, hi=None, read_only=False):
-    """Declare one parameter with a descriptor; returns its (validated) value."""
-    desc = ParameterDescriptor(description=description, read_only=read_only)
-    if lo is not None and isinstance(default, bool):
-        raise TypeError("booleans have no range")
-    if lo is not None and isinstance(default, int):
-        desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-    elif lo is not None:
-        desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    try:
-        value = node.declare_parameter(name, default, desc).value
-    except (InvalidParameterValueException, ParameterException) as exc:
-        rng = f" (allowed range [{lo}, {hi}])" if lo is not None else ""
-        raise StartupError(f"parameter '{name}': {exc}{rng}") from None
-    if isinstance(value, float) and not math.isfinite(value):
-        raise StartupError(f"parameter '{name}' = {value} is not finite")
-    return value
-
-
-def _declare_section(node: Node, section: str, defaults: dict, read_only=True) -> dict:
-    table = P.ranges(section)
-    out = {}
-    for key, default in defaults.items():
-        name = f"{section}.{key}"
-        if key in table:
-            lo, hi, _, _ = table[key]
-            hi = min(hi, 1e300)
-            default = default if isinstance(default, int) and key in P.ROBOT_INTEGERS else float(default)
-            out[key] = declare(node, name, default, f"{section} constant '{key}' (config/{section}.yaml)",
-                               lo, hi, read_only=read_only)
+def _descriptor(s: spec.Spec, k: str, read_only: bool) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=s.description(), read_only=read_only, type=_TYPES[k].value)
+    if s.bounded and k in ("int", "float"):
+        lo = -_RANGE_LIMIT if s.lo is None else s.lo
+        hi = _RANGE_LIMIT if s.hi is None else min(s.hi, _RANGE_LIMIT)
+        if k == "int":
+            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
         else:
-            if isinstance(default, list):
-                default = [float(v) for v in default]
-            out[key] = declare(node, name, default, f"{section} value '{key}'", read_only=read_only)
-    return out
+            desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return desc
+
+
+def _from_ros(k: str, value):
+    return list(value) if k == "vector" and value is not None else value
+
+
+def _to_ros(k: str, value):
+    return [float(v) for v in value] if k == "vector" else value
+
+
+def declare_config(node: Node, cls, prefix: str | None = None, defaults=None, read_only: bool = False,
+                   complete: bool = False):
+    """Declare the node parameters of a config class from its spec; returns the validated config.
+
+    Names are prefix (default: the class's PREFIX) + each field's ROS name. A
+    value the node is given (parameter file, override) is taken as is; the
+    others are the field's default, or defaults[field] for fields without one
+    (defaults: a mapping, or a callable giving it, called only if a value is
+    needed; its keys that are no parameter, e.g. SimParams.robot_override, go
+    to the constructor). complete: the node must be given all of the
+    parameters or none (a surface is one unit). The config's own validation
+    decides; its ParameterError becomes a StartupError. Run-time changes are
+    checked against the same spec: one the config refuses is refused with its
+    reason, and the old value stays.
+    """
+    prefix = spec.prefix_of(cls) if prefix is None else prefix
+    table = [(f, s, spec.kind(cls, f), prefix + s.ros_name(f)) for f, s in spec.specs(cls).items() if s.declared]
+    given = {}
+    for f, s, k, name in table:  # declared by type: a value is there only if the node was given one
+        try:
+            value = node.declare_parameter(name, _TYPES[k], ParameterDescriptor(description=s.description())).value
+        except ParameterException as exc:
+            raise StartupError(f"parameter '{name}': {exc}") from None
+        if value is not None:
+            given[f] = _from_ros(k, value)
+    missing = [name for f, _, _, name in table if f not in given]
+    if complete and given and missing:
+        raise StartupError(f"parameters incomplete: missing {', '.join(missing)} (give every {prefix}* "
+                           f"parameter or none)")
+    values = dict(given)
+    if missing:
+        base = dict(defaults() if callable(defaults) else defaults or {})
+        values = {**base, **given}
+    elif isinstance(defaults, dict):
+        values = {**defaults, **given}
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unset = [name for f, _, _, name in table if f not in values and fields[f].default is dataclasses.MISSING]
+    if unset:
+        raise StartupError(f"missing parameter(s): {', '.join(unset)}")
+    try:
+        config = cls(**values)
+    except ParameterError as exc:
+        raise StartupError(str(exc)) from None
+    defaulted = [Parameter(name, value=_to_ros(k, getattr(config, f))) for f, _, k, name in table if f not in given]
+    for result in node.set_parameters(defaulted):
+        if not result.successful:
+            raise StartupError(f"cannot set a default of {cls.__name__}: {result.reason}")
+    for f, s, k, name in table:
+        node.set_descriptor(name, _descriptor(s, k, read_only))
+    _refuse_what_the_spec_refuses(node, config, {name: (f, k) for f, _, k, name in table})
+    return config
+
+
+def _refuse_what_the_spec_refuses(node: Node, config, names: dict) -> None:
+    """Run-time changes: the config with the new values must validate (ranges, choices, cross-checks)."""
+    def on_set(params):
+        changes = {names[p.name][0]: _from_ros(names[p.name][1], p.value) for p in params if p.name in names}
+        if changes:
+            current = {f: _from_ros(k, node.get_parameter(name).value) for name, (f, k) in names.items()}
+            try:
+                dataclasses.replace(config, **{**current, **changes})
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(on_set)
 
 
 def declare_robot(node: Node) -> P.RobotParams:
-    """Declare robot.* (defaults: the installed config/robot.yaml) and validate them."""
-    defaults = P.read_ros_parameters(P.config_dir() / "robot.yaml", "robot")
-    try:
-        return P.RobotParams.from_dict(_declare_section(node, "robot", defaults))
-    except P.ParameterError as exc:
-        raise StartupError(str(exc)) from None
+    """robot.* (read-only; defaults: the installed config/robot.yaml)."""
+    return declare_config(node, P.RobotParams, defaults=lambda: _file_section(P.config_dir() / "robot.yaml", "robot"),
+                          read_only=True)
 
 
 def declare_surface(node: Node, default_surface: str = "linoleum") -> P.SurfaceParams:
-    """Declare surface.* (defaults: config/surfaces/linoleum.yaml) and validate them.
+    """surface.* (read-only; defaults: config/surfaces/linoleum.yaml).
 
     A surface is one unit: parameters that give some surface.* values must give
     all of them (else a file missing mu_t would silently run with linoleum's).
     """
-    defaults = P.read_ros_parameters(P.surface_path(default_surface), "surface")
-    given = {k.split(".", 1)[1] for k in getattr(node, "_parameter_overrides", {}) if k.startswith("surface.")}
-    missing = sorted(set(defaults) - given)
-    if given and missing:
-        raise StartupError(f"surface parameters incomplete: missing {', '.join('surface.' + k for k in missing)} "
-                           f"(a surface file must give every key of config/surfaces/{default_surface}.yaml)")
+    return declare_config(node, P.SurfaceParams, read_only=True, complete=True,
+                          defaults=lambda: _file_section(P.surface_path(default_surface), "surface"))
+
+
+def _file_section(path, section: str) -> dict:
     try:
-        return P.SurfaceParams.from_dict(_declare_section(node, "surface", defaults))
-    except P.ParameterError as exc:
+        return P.read_ros_parameters(path, section)
+    except ParameterError as exc:
         raise StartupError(str(exc)) from None
+
+
+@dataclasses.dataclass(frozen=True)
+class SyncSettings:
+    """What every node that pairs its inputs by stamp shares."""
+
+    input_sync_timeout: float = param(0.005, "wait for every input of a sample (same stamp) this long, then use "
+                                      "the newest; lockstep simulation sets it long so that runs are deterministic",
+                                      "s", 0.0005, 5.0)
+
+    def __post_init__(self):
+        spec.validate(self)
+
+    @property
+    def sync_timeout_ns(self) -> int:
+        return int(self.input_sync_timeout * 1e9)
 
 
 def declare_sync_timeout(node: Node) -> int:
     """[ns] how long a node waits for all inputs of a sample before using the newest it has."""
-    value = declare(node, "input_sync_timeout", 0.005,
-                    "[s] wait for every input of a sample (same stamp) this long, then use the newest; "
-                    "lockstep simulation sets it long so that runs are deterministic", 0.0005, 5.0)
-    return int(value * 1e9)
-
-
-def reject_runtime_changes_outside(node: Node, validators: dict):
-    """Reject a run-time parameter change that a validator refuses; the old value stays.
-
-    validators: name -> callable(value) raising ValueError with the reason.
-    """
-    def on_set(params):
-        for p in params:
-            check = validators.get(p.name)
-            if check is None:
-                continue
-            try:
-                check(p.value)
-            except (ValueError, TypeError) as exc:
-                return SetParametersResult(successful=False, reason=f"parameter '{p.name}': {exc}")
-        return SetParametersResult(successful=True)
-    node.add_on_set_parameters_callback(on_set)
+    return declare_config(node, SyncSettings).sync_timeout_ns
 
 
 class Diagnostics:

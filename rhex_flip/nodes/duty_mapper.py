@@ -12,27 +12,38 @@ are not six finite values, a battery voltage outside (0, 100) V. A command
 beyond the motor limits gives duty clipped to [-1, 1] (counted). The
 command_timeout parameter may be changed at run time within its range.
 """
+from dataclasses import dataclass
+
 import rclpy  # noqa: F401  (imported first: the ROS wheels set up their libraries)
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState, JointState
 
 from rhex_flip.control.duty_map import DutyMapper
 from rclpy.clock import Clock, ClockType
 
-from rhex_flip.nodes.base import Diagnostics, declare, declare_robot, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
+from rhex_flip.spec import param, validate
 from rhex_flip_msgs.msg import HipTorque, MotorDuty
+
+
+@dataclass(frozen=True)
+class DutyMapperSettings:
+    """The node's own parameters."""
+
+    command_timeout: float = param(DutyMapper.command_timeout, "a torque command older than this gives zero duty; "
+                                   "too long lets a dead optimizer's last torque drive the motors", "s", 0.001, 0.5)
+
+    def __post_init__(self):
+        validate(self)
 
 
 class DutyMapperNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("duty_mapper", **node_kwargs)
         robot = declare_robot(self)
-        timeout = declare(self, "command_timeout", 0.02,
-                          "[s] a torque command older than this gives zero duty; too long lets a dead "
-                          "optimizer's last torque drive the motors", 0.001, 0.5)
+        timeout = declare_config(self, DutyMapperSettings).command_timeout
         self.mapper = DutyMapper(robot, command_timeout=timeout, state_timeout=timeout)
         self.diag = Diagnostics(self, "duty mapping")
         self.pub = self.create_publisher(MotorDuty, "motor/duty", 10)
@@ -48,14 +59,13 @@ class DutyMapperNode(Node):
         self._zeroed = False
         self._had_command = False
         self.order = StampOrder(strict=False)  # an equal stamp is the same sample's command again
-        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
 
-    def on_set_parameters(self, params):
-        """Apply an in-range command_timeout at once (the descriptor has already refused out-of-range values)."""
+    def on_parameters_set(self, params):
+        """Apply a command_timeout at once (declare_config has refused the values its spec refuses)."""
         for p in params:
             if p.name == "command_timeout":
                 self.mapper.command_timeout = self.mapper.state_timeout = float(p.value)
-        return SetParametersResult(successful=True)
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -21,6 +21,7 @@ a sample whose IMU message was dropped (none will come) and steps on.
 """
 import math
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,65 +34,60 @@ from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from rhex_flip.model.params import ParameterError, config_dir, read_ros_parameters
-from rhex_flip.nodes.base import Diagnostics, StartupError, declare, declare_robot, declare_surface, main_for
+from rhex_flip.model.params import config_dir, read_ros_parameters
+from rhex_flip.nodes.base import Diagnostics, StartupError, declare_config, declare_robot, declare_surface, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.sim import physical
 from rhex_flip.sim.closed_loop import body_energy
 from rhex_flip.sim.duty_latch import DutyLatch
-from rhex_flip.sim.faults import RANGES as FAULT_RANGES, FaultySimulator, PlantFaults
+from rhex_flip.sim.faults import FaultySimulator, PlantFaults
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
+from rhex_flip.spec import ParameterError, param, required, validate
 from rhex_flip_msgs.msg import BodyState, MotorDuty
 from rhex_flip_msgs.srv import ResetSim
 
 HIP_JOINTS = [f"hip_{n}" for n in physical.HIP_NAMES]
-FAULT_DESCRIPTIONS = {  # the scalar fault.* parameters (their ranges: faults.RANGES)
-    "gyro_bias_time": "[s] sim time of the gyro bias step",
-    "battery_drop": "[V] battery EMF drop from fault.battery_drop_time",
-    "battery_drop_time": "[s] sim time of the battery drop",
-    "friction_scale": "[-] factor on the plant's mu_t everywhere (the controller keeps its own)",
-    "friction_step_x": "[m] world x from which fault.friction_step_scale applies",
-    "friction_step_scale": "[-] mu_t factor beyond fault.friction_step_x",
-    "friction_sine_amplitude": "[-] relative amplitude of the sinusoidal mu_t",
-    "friction_sine_wavelength": "[m] wavelength of the sinusoidal mu_t",
-}
 
 
-def declare_sim_params(node: Node) -> SimParams:
-    """sim.* from sim_params_file (default: the installed config/sim.yaml), each overridable as a node parameter."""
-    path = declare(node, "sim_params_file", str(config_dir() / "sim.yaml"),
-                   "YAML (ros__parameters, section sim:) with the sim's settings and plant overrides")
+@dataclass(frozen=True)
+class RhexSimSettings:
+    """The node's own parameters (the simulator's are SimParams, the plant faults' PlantFaults)."""
+
+    sim_params_file: str = required("YAML (ros__parameters, section sim:) with the sim's settings and plant "
+                                    "overrides (default: the installed config/sim.yaml)")
+    seed: int = param(1, "seed of every noise stream (same seed: identical run)", "", 0, 2**31 - 1)
+    clock_mode: str = param("lockstep", "lockstep: sim time, waits for each answer; realtime: the wall clock",
+                            choices=("lockstep", "realtime"))
+    watchdog_timeout: float = param(0.02, "a duty older than this acts as zero", "s", 0.001, 1.0)
+    lockstep_answer_timeout: float = param(0.2, "wall time to wait for an answer before stepping without one", "s",
+                                           0.001, 10.0)
+    follower_window: float = param(0.0, "lockstep: stay at most this far ahead of the newest stamp on "
+                                   "rhex_sim/follower (a recorder that must miss nothing); 0: no follower", "s",
+                                   0.0, 10.0)
+    battery_period: float = param(0.02, "battery state publication period", "s", 0.002, 10.0)
+    world_frame: str = param("odom", "frame of the ground truth")
+    pause_at: float = param(0.0, "sim time at which to pause (lockstep) until rhex_sim/start; 0: never. A trial "
+                            "pauses to send its goal at a reproducible sample", "s", 0.0, 1e6)
+    autostart: bool = param(True, "step from the start; false: wait for the rhex_sim/start service (a recorder "
+                            "or test can then subscribe first and miss nothing)")
+    imu_frame: str = param("imu_link", "frame of the IMU samples (aligned with base_link)")
+    imu_drop_rate: float = param(0.0, "probability that an IMU message is dropped (seeded by 'seed')", "-",
+                                 0.0, 1.0, name="fault.imu_drop_rate")
+    sensor_latency: float = param(0.0, "IMU and joint-state messages are published this much later (node clock, "
+                                  "rounded up to whole periods)", "s", 0.0, 0.1, name="fault.sensor_latency")
+
+    def __post_init__(self):
+        validate(self)
+
+
+def declare_sim_params(node: Node, path: str) -> SimParams:
+    """sim.* from the sim parameter file, each overridable as a node parameter."""
     try:
-        values = read_ros_parameters(Path(path), "sim")
+        defaults = SimParams.file_values(read_ros_parameters(Path(path), "sim"))
     except ParameterError as exc:
         raise StartupError(str(exc)) from None
-    out = dict(values)
-    for key, default in values.items():
-        if key == "override" or isinstance(default, dict):
-            continue
-        if isinstance(default, list):
-            default = [float(v) for v in default]
-        out[key] = declare(node, f"sim.{key}", default, f"simulator setting '{key}' (see config/sim.yaml)")
-    try:
-        return SimParams.from_dict(out)
-    except ParameterError as exc:
-        raise StartupError(str(exc)) from None
-
-
-def declare_faults(node: Node) -> PlantFaults:
-    """fault.* plant faults (rhex_flip.sim.faults), declared with the core's ranges (faults.RANGES)."""
-    d = PlantFaults()
-    values = {"gyro_bias_step": declare(node, "fault.gyro_bias_step", list(d.gyro_bias_step),
-                                        "[rad/s] gyro bias step (base_link x, y, z; pitch is y) from fault.gyro_bias_time"),
-              "friction_profile": declare(node, "fault.friction_profile", d.friction_profile,
-                                          "toe friction along the ground: 'none', 'step' or 'sine'")}
-    for name, description in FAULT_DESCRIPTIONS.items():
-        values[name] = declare(node, f"fault.{name}", getattr(d, name), description, *FAULT_RANGES[name])
-    try:
-        return PlantFaults.from_dict(values)
-    except ParameterError as exc:
-        raise StartupError(str(exc)) from None
+    return declare_config(node, SimParams, defaults=defaults)
 
 
 class RhexSimNode(Node):
@@ -99,33 +95,14 @@ class RhexSimNode(Node):
         super().__init__("rhex_sim", **node_kwargs)
         robot = declare_robot(self)
         surface = declare_surface(self)
-        sim_params = declare_sim_params(self)
-        self.seed = declare(self, "seed", 1, "seed of every noise stream (same seed: identical run)", 0, 2**31 - 1)
-        self.mode = declare(self, "clock_mode", "lockstep", "'lockstep' (sim time, waits for each answer) or 'realtime'")
-        if self.mode not in ("lockstep", "realtime"):
-            raise StartupError(f"parameter 'clock_mode' = {self.mode!r} must be 'lockstep' or 'realtime'")
-        timeout = declare(self, "watchdog_timeout", 0.02, "[s] a duty older than this acts as zero", 0.001, 1.0)
-        self.answer_timeout = declare(self, "lockstep_answer_timeout", 0.2,
-                                      "[s] wall time to wait for an answer before stepping without one", 0.001, 10.0)
-        self.follower_window = declare(self, "follower_window", 0.0,
-                                       "[s] lockstep: stay at most this far ahead of the newest stamp on "
-                                       "rhex_sim/follower (a recorder that must miss nothing); 0: no follower",
-                                       0.0, 10.0)
-        self.battery_period = declare(self, "battery_period", 0.02, "[s] battery state publication period", 0.002, 10.0)
-        self.frame = declare(self, "world_frame", "odom", "frame of the ground truth")
-        self.pause_at = declare(self, "pause_at", 0.0,
-                                "[s] sim time at which to pause (lockstep) until rhex_sim/start; 0: never. A trial "
-                                "pauses to send its goal at a reproducible sample", 0.0, 1e6)
-        self.running = declare(self, "autostart", True,
-                               "step from the start; false: wait for the rhex_sim/start service (a recorder "
-                               "or test can then subscribe first and miss nothing)")
-        self.imu_frame = declare(self, "imu_frame", "imu_link", "frame of the IMU samples (aligned with base_link)")
-        self.plant_faults = declare_faults(self)
-        self.imu_drop_rate = declare(self, "fault.imu_drop_rate", 0.0,
-                                     "[-] probability that an IMU message is dropped (seeded by 'seed')", 0.0, 1.0)
-        self.latency = declare(self, "fault.sensor_latency", 0.0,
-                               "[s] IMU and joint-state messages are published this much later (node clock, "
-                               "rounded up to whole periods)", 0.0, 0.1)
+        settings = declare_config(self, RhexSimSettings, defaults={"sim_params_file": str(config_dir() / "sim.yaml")})
+        sim_params = declare_sim_params(self, settings.sim_params_file)
+        self.seed, self.mode, timeout = settings.seed, settings.clock_mode, settings.watchdog_timeout
+        self.answer_timeout, self.follower_window = settings.lockstep_answer_timeout, settings.follower_window
+        self.battery_period, self.frame, self.pause_at = settings.battery_period, settings.world_frame, settings.pause_at
+        self.running, self.imu_frame = settings.autostart, settings.imu_frame
+        self.plant_faults = declare_config(self, PlantFaults)
+        self.imu_drop_rate, self.latency = settings.imu_drop_rate, settings.sensor_latency
         self._args = (robot, sim_params, surface)
         try:
             self.sim = self.make_sim(self.seed)

@@ -8,6 +8,7 @@ rhex/flip_state (when subscribed). Serves the self_right action (SelfRight). Sta
 non-finite inputs give zero torque, flagged as a fallback; never NaN.
 """
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import rclpy
@@ -18,16 +19,29 @@ from sensor_msgs.msg import BatteryState, JointState
 
 from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
-from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
+from rhex_flip.control.max_thrust import MaxThrust, MaxThrustConfig
 from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
-from rhex_flip.nodes.base import Diagnostics, declare_sync_timeout, StartupError, declare, declare_robot, declare_surface, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_surface, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
+from rhex_flip.spec import ParameterError, check_field, param, validate
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque, ToeContact
 
 CONTROLLERS = ("model_based", "open_loop")
 FEEDBACK_EVERY = 10  # action feedback every 10th control cycle (50 Hz) and at each phase change
+
+
+@dataclass(frozen=True)
+class ThrustOptimizerSettings:
+    """The node's own parameters (the cores' are FlipConfig, SweepConfig and MaxThrustConfig)."""
+
+    controller: str = param("model_based", "the thrust policy: the maximal thrust LP (model_based) or the paper's "
+                            "baseline sweeps (open_loop)", choices=CONTROLLERS)
+    input_timeout: float = param(0.02, "inputs older than this (node clock) give zero torque", "s", 0.001, 1.0)
+
+    def __post_init__(self):
+        validate(self)
 
 
 class _PendingGoal:
@@ -44,49 +58,11 @@ class ThrustOptimizerNode(Node):
         super().__init__("thrust_optimizer", **node_kwargs)
         self.robot = declare_robot(self)
         self.surface = declare_surface(self)
-        self.controller = declare(self, "controller", "model_based",
-                                  "'model_based' (maximal thrust LP) or 'open_loop' (the paper's baseline sweeps)")
-        if self.controller not in CONTROLLERS:
-            raise StartupError(f"parameter 'controller' = {self.controller!r} must be one of {', '.join(CONTROLLERS)}")
-        d = FlipConfig()
-        self.flip_cfg = FlipConfig(
-            max_thrusts=declare(self, "max_thrusts", d.max_thrusts, "thrust phases before giving up", 1, 50),
-            kp=declare(self, "leg_kp", d.kp, "[N m/rad] leg PD stiffness per motor (poses, fall)", 0.0, 200.0),
-            kd=declare(self, "leg_kd", d.kd, "[N m s/rad] leg PD damping per motor", 0.0, 10.0),
-            impact_clearance=declare(self, "impact_clearance", d.impact_clearance,
-                                     "[m] middle and rear toe clearance at front-leg impact; too small wastes "
-                                     "energy in premature contact", 0.0, 0.1),
-            descent_gain=declare(self, "descent_gain", d.descent_gain,
-                                 "[-] share of leg_kp, leg_kd during the fall; high gains yank whirling legs and "
-                                 "take pitch momentum from the body", 0.0, 2.0),
-            reach_torque=declare(self, "reach_torque", d.reach_torque,
-                                 "[N m] per motor, on decompression: swings middle and rear toes down to the "
-                                 "ground before the LP takes over", 0.0, 6.0),
-            stale_timeout=declare(self, "stale_timeout", d.stale_timeout,
-                                  "[s] a gap between measurements this long aborts the attempt", 0.004, 1.0),
-            land_margin=declare(self, "land_margin", d.land_margin,
-                                "[rad] past the end face's far-corner tip-over before the legs swing to the "
-                                "standing pose; braking them earlier rocks the robot back", 0.0, 1.5),
-            land_gain=declare(self, "land_gain", d.land_gain, "[-] share of leg_kp, leg_kd for the landing PD",
-                              0.0, 2.0),
-        )
-        d_s = SweepConfig()
-        self.sweep_cfg = SweepConfig(
-            speed=declare(self, "open_loop.sweep_speed", d_s.speed, "[rad/s] open-loop leg sweep rate", 0.1, 50.0),
-            angle=declare(self, "open_loop.sweep_angle", d_s.angle, "[rad] open-loop sweep length", 0.1, 6.3),
-            kp=declare(self, "open_loop.kp", d_s.kp, "[N m/rad] open-loop PD stiffness per motor", 0.0, 200.0),
-            kd=declare(self, "open_loop.kd", d_s.kd, "[N m s/rad] open-loop PD damping per motor", 0.0, 10.0),
-        )
-        self.lp_method = declare(self, "lp_method", "geometric", "LP solver: 'geometric', 'osqp' or 'highs'")
-        self.tail_margin = declare(self, "tail_force_margin", DEFAULT_TAIL_FORCE_MARGIN,
-                                   "[N] the LP keeps the tail normal force above this in the rigid and in the "
-                                   "spring-loaded model (0: the paper's F_zc >= 0); too high and no thrust can flip",
-                                   0.0, 80.0)
-        self.spring_aware = declare(self, "spring_aware", True,
-                                    "keep the tail down also with the legs' measured spring forces (false: the "
-                                    "paper's rigid model alone, whose tail constraint the compliant legs defeat)")
-        self.input_timeout = declare(self, "input_timeout", 0.02,
-                                     "[s] inputs older than this (node clock) give zero torque", 0.001, 1.0)
+        settings = declare_config(self, ThrustOptimizerSettings)
+        self.controller, self.input_timeout = settings.controller, settings.input_timeout
+        self.flip_cfg = declare_config(self, FlipConfig)
+        self.sweep_cfg = declare_config(self, SweepConfig)
+        self.thrust_cfg = declare_config(self, MaxThrustConfig)
         self.machine = self.make_machine(self.controller)
         self.diag = Diagnostics(self, "maximal thrust")
         self.pub_torque = self.create_publisher(HipTorque, "rhex/hip_torque", 10)
@@ -115,8 +91,7 @@ class ThrustOptimizerNode(Node):
         if controller == "open_loop":
             policy = OpenLoopSweep(self.sweep_cfg)
         else:
-            policy = MaxThrust(self.robot, self.surface, method=self.lp_method, tail_force_margin=self.tail_margin,
-                               spring_aware=self.spring_aware)
+            policy = MaxThrust(self.robot, self.surface, self.thrust_cfg)
         return FlipMachine(self.robot, self.surface, policy, self.flip_cfg)
 
     def now(self) -> float:
@@ -252,6 +227,11 @@ class ThrustOptimizerNode(Node):
             return "a flip is already running"
         if goal.controller and goal.controller not in CONTROLLERS:
             return f"unknown controller {goal.controller!r}"
+        if goal.max_thrusts:
+            try:
+                check_field(FlipConfig, "max_thrusts", goal.max_thrusts)
+            except ParameterError as exc:
+                return f"goal {exc}"
         m = self.last
         if m is None:
             return "no sensor data yet"

@@ -12,8 +12,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from rhex_flip.control.contact_state import METHODS, ContactConfig, ToeContactDetector
-from rhex_flip.nodes.base import Diagnostics, StartupError, declare, declare_robot, declare_sync_timeout, main_for
+from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip_msgs.msg import Attitude, ToeContact
@@ -25,28 +25,7 @@ class ToeStictionDetectorNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("toe_stiction_detector", **node_kwargs)
         robot = declare_robot(self)
-        d = ContactConfig()
-        method = declare(self, "stiction_method", d.method,
-                         f"rear-toe stick from: {' | '.join(METHODS)} (the chain's toe speed; the paper's "
-                         "pitch-acceleration rise)")
-        if method not in METHODS:
-            raise StartupError(f"parameter 'stiction_method' = {method!r} must be one of {', '.join(METHODS)}")
-        cfg = ContactConfig(
-            method=method,
-            contact_tolerance=declare(self, "contact_tolerance", d.contact_tolerance,
-                                      "[m] a rigid-model toe this close to the ground counts as touching", 0.0, 0.1),
-            stick_sigmas=declare(self, "stick_sigmas", d.stick_sigmas,
-                                 "[-] kinematic: a toe speed within this many sigma of zero is at rest", 0.5, 10.0),
-            debounce=declare(self, "stick_debounce", d.debounce,
-                             "[samples] kinematic: consecutive samples to switch stuck <-> sliding", 1, 50),
-            latched_debounce=declare(self, "latched_debounce", d.latched_debounce,
-                                     "[samples] kinematic: sliding samples that end a stick reached with only the "
-                                     "rear legs down (the loaded leg's stick-slip chatter is shorter)", 1, 200),
-            arming_pitch=declare(self, "arming_pitch", d.arming_pitch,
-                                 "[rad] acceleration: armed beyond this pitch", 0.0, 1.5),
-            alpha_dd_jump=declare(self, "alpha_dd_jump", d.alpha_dd_jump,
-                                  "[rad/s^2] acceleration: pitch acceleration rise that marks the stick", 0.01, 1e4),
-        )
+        cfg = declare_config(self, ContactConfig)
         self.det = ToeContactDetector(robot, cfg)
         self.diag = Diagnostics(self, "toe stiction")
         self.pub = self.create_publisher(ToeContact, "rhex/toe_contact", 10)

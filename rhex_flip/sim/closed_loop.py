@@ -18,7 +18,7 @@ from rhex_flip.control.attitude import AttitudeEstimator
 from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
 from rhex_flip.control.duty_map import DutyMapper
 from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
-from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN, MaxThrust
+from rhex_flip.control.max_thrust import MaxThrust, MaxThrustConfig
 from rhex_flip.control.open_loop import OpenLoopSweep, SweepConfig
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.dynamics import GRAVITY
@@ -63,8 +63,7 @@ def body_energy(robot: RobotParams, truth, z_rest: float) -> float:
 def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, controller: str = "model_based",
              seed: int = 1, t_max: float = 8.0, rest_time: float = 0.5, flip_config: FlipConfig = FlipConfig(),
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
-             tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN, spring_aware: bool = True,
-             contact_config: ContactConfig = ContactConfig(),
+             thrust_config: MaxThrustConfig = MaxThrustConfig(), contact_config: ContactConfig = ContactConfig(),
              sweep_config: SweepConfig | None = None, start_pose: Pose | None = None,
              plant: str = "mujoco") -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log.
@@ -91,7 +90,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     est = AttitudeEstimator(robot=robot)
     det = ToeContactDetector(robot, contact_config)
     if controller == "model_based":
-        policy = MaxThrust(robot, surface, tail_force_margin=tail_force_margin, spring_aware=spring_aware)
+        policy = MaxThrust(robot, surface, thrust_config)
     else:
         policy = OpenLoopSweep(sweep_config or SweepConfig())
     machine = FlipMachine(robot, surface, policy, flip_config)

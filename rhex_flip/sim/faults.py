@@ -32,54 +32,44 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import mujoco
 import numpy as np
 
-from rhex_flip.model.params import ParameterError, _check
+from rhex_flip.spec import ParameterError, param, validate
 
 from . import physical
 
 PROFILES = ("none", "step", "sine")
-GYRO_BIAS_LIMIT = 10.0  # [rad/s] |each component| of gyro_bias_step
-# Allowed [lo, hi] of the scalar settings: PlantFaults validates with it and rhex_sim declares fault.* with it.
-RANGES = {"gyro_bias_time": (0.0, 1e6), "battery_drop": (0.0, 50.0), "battery_drop_time": (0.0, 1e6),
-          "friction_scale": (0.01, 10.0), "friction_step_x": (-1e3, 1e3), "friction_step_scale": (0.01, 10.0),
-          "friction_sine_amplitude": (0.0, 0.99), "friction_sine_wavelength": (0.01, 1e3)}
 
 
 @dataclass(frozen=True)
 class PlantFaults:
     """Plant fault settings; the defaults are no fault at all."""
 
-    gyro_bias_step: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [rad/s] base_link x, y, z
-    gyro_bias_time: float = 0.0          # [s] sim time from which the bias step acts
-    battery_drop: float = 0.0            # [V] EMF drop
-    battery_drop_time: float = 0.0       # [s] sim time of the drop
-    friction_profile: str = "none"       # none | step | sine
-    friction_scale: float = 1.0          # [-] factor on the plant's mu_t everywhere
-    friction_step_x: float = 0.0         # [m] world x from which friction_step_scale applies
-    friction_step_scale: float = 1.0     # [-]
-    friction_sine_amplitude: float = 0.0  # [-] relative amplitude, < 1
-    friction_sine_wavelength: float = 0.5  # [m]
+    PREFIX: ClassVar[str] = "fault."
+
+    gyro_bias_step: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), "gyro bias step (base_link x, y, z; pitch is y) from fault.gyro_bias_time", "rad/s",
+        -10.0, 10.0, size=3, items="x, y, z")
+    gyro_bias_time: float = param(0.0, "sim time of the gyro bias step", "s", 0.0, 1e6)
+    battery_drop: float = param(0.0, "battery EMF drop from fault.battery_drop_time", "V", 0.0, 50.0)
+    battery_drop_time: float = param(0.0, "sim time of the battery drop", "s", 0.0, 1e6)
+    friction_profile: str = param("none", "toe friction along the ground", choices=PROFILES)
+    friction_scale: float = param(1.0, "factor on the plant's mu_t everywhere (the controller keeps its own)", "-",
+                                  0.01, 10.0)
+    friction_step_x: float = param(0.0, "world x from which fault.friction_step_scale applies", "m", -1e3, 1e3)
+    friction_step_scale: float = param(1.0, "mu_t factor beyond fault.friction_step_x", "-", 0.01, 10.0)
+    friction_sine_amplitude: float = param(0.0, "relative amplitude of the sinusoidal mu_t", "-", 0.0, 0.99)
+    friction_sine_wavelength: float = param(0.5, "wavelength of the sinusoidal mu_t", "m", 0.01, 1e3)
 
     def __post_init__(self):
-        bias = self.gyro_bias_step
-        if not isinstance(bias, (list, tuple)) or len(bias) != 3:
-            raise ParameterError(f"parameter 'fault.gyro_bias_step' = {bias!r} must be 3 numbers (x, y, z) [rad/s]")
-        object.__setattr__(self, "gyro_bias_step",
-                           tuple(_check(f"fault.gyro_bias_step[{i}]", v, -GYRO_BIAS_LIMIT, GYRO_BIAS_LIMIT)
-                                 for i, v in enumerate(bias)))
-        for name, (lo, hi) in RANGES.items():
-            object.__setattr__(self, name, _check(f"fault.{name}", getattr(self, name), lo, hi))
-        if self.friction_profile not in PROFILES:
-            raise ParameterError(f"parameter 'fault.friction_profile' = {self.friction_profile!r} "
-                                 f"must be one of {', '.join(PROFILES)}")
+        validate(self)
 
     @classmethod
     def from_dict(cls, values: dict) -> "PlantFaults":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - names)
+        unknown = sorted(set(values) - {f.name for f in dataclasses.fields(cls)})
         if unknown:
             raise ParameterError(f"unknown fault parameter(s): {', '.join('fault.' + u for u in unknown)}")
         return cls(**values)

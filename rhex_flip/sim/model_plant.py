@@ -36,7 +36,7 @@ from rhex_flip.model import kinematics as kin
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.motor import torque_from_duty
 from rhex_flip.model.params import RobotParams, SurfaceParams
-from rhex_flip.model.validate import ModelInputError
+from rhex_flip.spec import ParameterError
 
 from . import physical
 from .sensors import HipEncoders, InertialAxis3
@@ -167,7 +167,7 @@ class ModelPlant:
         for _ in range(MAX_REBUILDS):
             try:
                 model = self._model(st, gamma)
-            except ModelInputError:
+            except ParameterError:
                 model = None
             if model is None or not model.ok:
                 if st.stuck:

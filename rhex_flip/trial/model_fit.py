@@ -50,7 +50,6 @@ from rosbags.highlevel import AnyReader
 from rhex_flip.model import dynamics as dyn
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import ParameterError, RobotParams, SurfaceParams, load_robot, load_surface
-from rhex_flip.model.validate import ModelInputError
 from rhex_flip.trial.bag_io import hip_order, suite_typestore, topic_for
 
 # FlipState phases whose torques come from a thrust policy.
@@ -261,7 +260,7 @@ def model_alpha_dd(robot: RobotParams, surface: SurfaceParams, s: Samples, k: in
     try:
         gamma = kin.toe_angles(s.pitch[k], pair_phi)
         model = dyn.build(robot, surface, mode, s.pitch[k], s.pitch_rate[k], gamma, np.asarray(contact, dtype=bool))
-    except ModelInputError:
+    except ParameterError:
         return None
     if not model.ok:
         return None
