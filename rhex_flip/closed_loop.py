@@ -22,7 +22,7 @@ from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
 from rhex_flip.control.controller import make_machine
 from rhex_flip.control.duty_map import DutyMapper
 from rhex_flip.control.flip_machine import FlipConfig, Measurement, Phase
-from rhex_flip.control.max_thrust import DEFAULT_TAIL_FORCE_MARGIN
+from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.start_gate import StartGate
@@ -60,8 +60,7 @@ class TrialLog:
 def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, controller: str = "model_based",
              seed: int = 1, t_max: float = 8.0, rest_time: float = 0.5, flip_config: FlipConfig = FlipConfig(),
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
-             tail_force_margin: float = DEFAULT_TAIL_FORCE_MARGIN, spring_aware: bool = True,
-             contact_config: ContactConfig = ContactConfig(),
+             thrust_config: MaxThrustConfig = MaxThrustConfig(), contact_config: ContactConfig = ContactConfig(),
              sweep_config: SweepConfig | None = None, start_pose: Pose | None = None,
              plant: str = "mujoco") -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log.
@@ -89,8 +88,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     dt = sim_params.control_period
     est = AttitudeEstimator(robot=robot)
     det = ToeContactDetector(robot, contact_config)
-    machine = make_machine(robot, surface, controller, flip_config, sweep_config or SweepConfig(),
-                           tail_force_margin=tail_force_margin, spring_aware=spring_aware)
+    machine = make_machine(robot, surface, controller, flip_config, sweep_config or SweepConfig(), thrust_config)
     gate = StartGate(robot)
     mapper = DutyMapper(robot)
     log = TrialLog()

@@ -7,11 +7,12 @@ import pytest
 
 from rhex_flip.bench.operating_region import random_state
 from rhex_flip.control.flip_machine import Measurement, Phase
-from rhex_flip.control.max_thrust import MODEL_CODE, MaxThrust, contact_model
+from rhex_flip.control.max_thrust import MODEL_CODE, MaxThrust, MaxThrustConfig, contact_model
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.dynamics import Contact, ModelStatus
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.model.thrust_lp import LPStatus, METHODS, torque_box
+from rhex_flip.spec import ParameterError
 
 ROBOT = load_robot()
 LINO = load_surface("linoleum")
@@ -49,7 +50,7 @@ def test_solvers_agree():
     rng = np.random.default_rng(12)
     for _ in range(50):
         st = random_state(ROBOT, rng, Contact.SLIDING)
-        cmds = [MaxThrust(ROBOT, LINO, method=k).thrust(st.measurement(), st.in_contact, Phase.THRUST_I)
+        cmds = [MaxThrust(ROBOT, LINO, MaxThrustConfig(method=k)).thrust(st.measurement(), st.in_contact, Phase.THRUST_I)
                 for k in METHODS]
         assert len({c.ok for c in cmds}) == 1
         if cmds[0].ok:
@@ -84,5 +85,5 @@ def test_bad_measurements_give_zero_torque_and_say_why(field, value):
 
 
 def test_an_unknown_solver_is_refused_at_construction():
-    with pytest.raises(ValueError, match="cplex"):
-        MaxThrust(ROBOT, LINO, method="cplex")
+    with pytest.raises(ParameterError, match="cplex"):
+        MaxThrustConfig(method="cplex")

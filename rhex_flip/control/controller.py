@@ -11,7 +11,7 @@ from __future__ import annotations
 from rhex_flip.model.params import RobotParams, SurfaceParams
 
 from .flip_machine import FlipConfig, FlipMachine, ThrustPolicy
-from .max_thrust import MaxThrust
+from .max_thrust import MaxThrust, MaxThrustConfig
 from .open_loop import OpenLoopSweep, SweepConfig
 
 CONTROLLERS = ("model_based", "open_loop")   # model_based: maximal thrust LP; open_loop: the paper's baseline
@@ -24,14 +24,14 @@ def check_controller(controller: str) -> str:
 
 
 def make_policy(robot: RobotParams, surface: SurfaceParams, controller: str, sweep: SweepConfig = SweepConfig(),
-                **thrust) -> ThrustPolicy:
-    """The thrust phases' policy: MaxThrust(robot, surface, **thrust) or the open-loop sweep."""
+                thrust: MaxThrustConfig = MaxThrustConfig()) -> ThrustPolicy:
+    """The thrust phases' policy: the maximal-thrust LP or the open-loop sweep."""
     if check_controller(controller) == "open_loop":
         return OpenLoopSweep(sweep)
-    return MaxThrust(robot, surface, **thrust)
+    return MaxThrust(robot, surface, thrust)
 
 
 def make_machine(robot: RobotParams, surface: SurfaceParams, controller: str, flip: FlipConfig = FlipConfig(),
-                 sweep: SweepConfig = SweepConfig(), **thrust) -> FlipMachine:
+                 sweep: SweepConfig = SweepConfig(), thrust: MaxThrustConfig = MaxThrustConfig()) -> FlipMachine:
     """The energy-pumping state machine driving the chosen policy."""
-    return FlipMachine(robot, make_policy(robot, surface, controller, sweep, **thrust), flip)
+    return FlipMachine(robot, make_policy(robot, surface, controller, sweep, thrust), flip)
