@@ -25,7 +25,7 @@ from rhex_flip.control.flip_machine import FlipConfig, Measurement, Phase
 from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.control.quaternion import rotate
-from rhex_flip.control.start_gate import StartGate
+from rhex_flip.control.start_gate import StartGate, StartGateConfig
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.sim.model_plant import ModelPlant
@@ -62,7 +62,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
              thrust_config: MaxThrustConfig = MaxThrustConfig(), contact_config: ContactConfig = ContactConfig(),
              sweep_config: SweepConfig | None = None, start_pose: Pose | None = None,
-             plant: str = "mujoco") -> TrialLog:
+             plant: str = "mujoco", gate_config: StartGateConfig = StartGateConfig()) -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log.
 
     start_pose: where the robot starts before settling (default: the start
@@ -89,7 +89,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     est = AttitudeEstimator(robot=robot)
     det = ToeContactDetector(robot, contact_config)
     machine = make_machine(robot, surface, controller, flip_config, sweep_config or SweepConfig(), thrust_config)
-    gate = StartGate(robot)
+    gate = StartGate(robot, gate_config)
     mapper = DutyMapper(robot)
     log = TrialLog()
     applied = np.zeros(6)

@@ -284,7 +284,7 @@ def test_the_legs_springs_bound_the_thrust_that_keeps_the_tail_down():
     assert not aware.thrust(m, rear, Phase.THRUST_II).ok and rigid.thrust(m, rear, Phase.THRUST_II).ok
 
 
-def test_after_its_goal_a_flipped_machine_only_stands():
+def test_a_flipped_machine_never_thrusts_a_robot_back_below_the_tip_over():
     """Put back on its back after a flip (by hand, or a sim reset), the robot is not thrust over again."""
     pol = FakePolicy()
     fm = started(pol)

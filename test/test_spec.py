@@ -16,6 +16,7 @@ from rhex_flip.control.contact_state import ContactConfig
 from rhex_flip.control.flip_machine import FlipConfig
 from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
+from rhex_flip.control.start_gate import StartGateConfig
 from rhex_flip.model.params import RobotParams, SurfaceParams, load_robot
 from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorNode
 from rhex_flip.nodes.base import StartupError
@@ -30,7 +31,7 @@ from node_harness import Harness
 
 NODE_CLASSES = (AttitudeEstimatorNode, ToeStictionDetectorNode, ThrustOptimizerNode, DutyMapperNode, RhexSimNode)
 CONFIGS = (RobotParams, SurfaceParams, SimParams, PlantFaults, FlipConfig, MaxThrustConfig, SweepConfig,
-           AttitudeConfig, ContactConfig)
+           AttitudeConfig, ContactConfig, StartGateConfig)
 
 
 @pytest.mark.parametrize("cls", CONFIGS, ids=lambda c: c.__name__)

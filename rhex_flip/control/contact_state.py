@@ -35,7 +35,7 @@ from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import RobotParams
 from rhex_flip.spec import param, validate
 
-from .stiction import AccelerationConfig, AccelerationStiction
+from .stiction import AccelerationStiction
 
 LEGS = 3
 MIN_SIN = 0.05   # sin g below this: the leg lies along the ground, the chain says nothing of the toe
@@ -122,7 +122,7 @@ class ToeContactDetector:
 
     def __init__(self, robot: RobotParams, config: ContactConfig = ContactConfig()):
         self.robot, self.cfg = robot, config
-        self.acceleration = AccelerationStiction(AccelerationConfig(config.arming_pitch, config.alpha_dd_jump))
+        self.acceleration = AccelerationStiction(config.arming_pitch, config.alpha_dd_jump)
         self.stuck = False
         self.latched = False   # kinematic: stuck with only the rear legs down (the paper's latch, Sec. V-C)
         self._run = 0   # kinematic: consecutive samples contradicting the present state

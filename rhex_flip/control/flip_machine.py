@@ -233,15 +233,9 @@ class FlipMachine:
                              self.a.t_start)
 
     def release(self) -> None:
-        """The attempt's owner (a goal) is gone: back to IDLE, except that a flipped robot keeps standing.
-
-        Standing only: the push after FLIPPED belongs to the attempt, so a robot put back on its back by hand
-        after a flip is never thrust over again without a goal.
-        """
+        """The attempt's owner (a goal) is gone: back to IDLE, except that a flipped robot keeps standing."""
         if self.phase != Phase.FLIPPED:
             self.phase = Phase.IDLE
-        else:
-            self.a.landing = True
 
     def step(self, m: Measurement) -> Output:
         """Advance the machine with one measurement; returns the torques to apply now."""
@@ -287,8 +281,10 @@ class FlipMachine:
             # Keep pushing with the toes still on the ground (the rear toes stuck
             # under the hips: released, the hip is a free pin and the body stalls
             # on it); the legs in flight coast.
+            # Only past the tail corner: a robot back below it (put on its back by hand, a sim reset) is
+            # not thrust over again without a goal.
             active = np.asarray(m.in_contact, dtype=bool)
-            if not active.any() or not self.cfg.push_after_flip:
+            if not active.any() or not self.cfg.push_after_flip or m.pitch < self.tip_over_pitch:
                 return np.zeros(6), None
             cmd = self.policy.thrust(m, active, Phase.FLIPPED)
             if cmd.ok and np.all(np.isfinite(cmd.pair_torque)):

@@ -7,17 +7,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 from rhex_flip.model.params import RobotParams
+from rhex_flip.spec import param, validate
 
 
 @dataclass(frozen=True)
 class StartGateConfig:
-    max_pitch: float | None = None   # [rad] |pitch| at most this: lying on its back (None: propped_pitch)
-    max_up_z: float = -0.7           # [-] base_link z's up-component at most this: upside down
-    rest_rate: float = 0.05          # [rad/s] |low-passed pitch rate| below this counts as at rest
-    rest_time: float = 0.2           # [s] ... for this long
-    rate_time_constant: float = 0.05  # [s] low-pass of the pitch rate against gyro noise
+    """When a self_right goal may start (thrust_optimizer's start_gate.* parameters)."""
+
+    PREFIX: ClassVar[str] = "start_gate."
+    max_pitch: float = param(0.0, "|pitch| at most this counts as lying on its back; 0: the steepest rest the "
+                             "legs allow (a front leg straight down, asin(l / (d + front hip offset)))", "rad",
+                             0.0, 1.5)
+    max_up_z: float = param(-0.7, "base_link z's up-component at most this counts as upside down", "-", -1.0, 0.0)
+    rest_rate: float = param(0.05, "|low-passed pitch rate| below this counts as at rest", "rad/s", 0.0, 1.0)
+    rest_time: float = param(0.2, "at rest this long before a start", "s", 0.0, 10.0)
+    rate_time_constant: float = param(0.05, "low-pass of the pitch rate against gyro noise", "s", 0.001, 1.0)
+
+    def __post_init__(self):
+        validate(self)
 
 
 def propped_pitch(robot: RobotParams) -> float:
@@ -34,7 +44,7 @@ class StartGate:
 
     def __init__(self, robot: RobotParams, config: StartGateConfig = StartGateConfig()):
         self.cfg = config
-        self.max_pitch = propped_pitch(robot) if config.max_pitch is None else config.max_pitch
+        self.max_pitch = config.max_pitch or propped_pitch(robot)
         self.rate_lp = 0.0
         self.rest_since: float | None = None
         self.pitch = math.nan

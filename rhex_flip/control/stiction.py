@@ -9,24 +9,15 @@ sweep compares the two detectors under the same conditions.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 
-@dataclass(frozen=True)
-class AccelerationConfig:
-    """The paper's detector: armed beyond arming_pitch with the front and middle legs in flight."""
-
-    arming_pitch: float = 0.35      # [rad] the front and middle legs leave the ground before this
-    alpha_dd_jump: float = 5.0      # [rad/s^2] rise of filtered pitch acceleration that marks the stick
-
-
 class AccelerationStiction:
-    """Call update() once per attitude sample with the contacts the kinematics give."""
+    """Call update() once per attitude sample with the contacts the kinematics give (settings: ContactConfig)."""
 
-    def __init__(self, config: AccelerationConfig = AccelerationConfig()):
-        self.cfg = config
+    def __init__(self, arming_pitch: float, alpha_dd_jump: float):
+        self.arming_pitch = arming_pitch     # [rad] the front and middle legs leave the ground before this
+        self.alpha_dd_jump = alpha_dd_jump   # [rad/s^2] rise of filtered pitch acceleration that marks the stick
         self._min_acc = math.inf
         self.stuck = False
 
@@ -36,12 +27,12 @@ class AccelerationStiction:
     def update(self, pitch: float, pitch_rate: float, pitch_acceleration: float, in_contact) -> tuple[bool, float, bool]:
         """(stuck, evidence [rad/s^2]: the rise since arming, armed)."""
         contact = np.asarray(in_contact, dtype=bool)
-        armed = pitch > self.cfg.arming_pitch and not contact[1] and not contact[2] and pitch_rate > 0.0
+        armed = pitch > self.arming_pitch and not contact[1] and not contact[2] and pitch_rate > 0.0
         if not armed:
             self.reset()
             return False, 0.0, False
         self._min_acc = min(self._min_acc, pitch_acceleration)
         evidence = pitch_acceleration - self._min_acc
         # Latched while armed: stick-slip chatter must not toggle the model.
-        self.stuck = self.stuck or evidence > self.cfg.alpha_dd_jump
+        self.stuck = self.stuck or evidence > self.alpha_dd_jump
         return self.stuck, float(evidence), True

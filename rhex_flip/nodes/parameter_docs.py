@@ -8,6 +8,7 @@ from rhex_flip.control.contact_state import ContactConfig
 from rhex_flip.control.flip_machine import FlipConfig
 from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
+from rhex_flip.control.start_gate import StartGateConfig
 from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorSettings
 from rhex_flip.nodes.base import SyncSettings
@@ -21,7 +22,8 @@ from rhex_flip.sim.sim_params import SimParams
 NODE_CONFIGS = {
     "attitude_estimator": (AttitudeEstimatorSettings, AttitudeConfig, SyncSettings),
     "toe_stiction_detector": (ContactConfig, SyncSettings),
-    "thrust_optimizer": (ThrustOptimizerSettings, FlipConfig, SweepConfig, MaxThrustConfig, SyncSettings),
+    "thrust_optimizer": (ThrustOptimizerSettings, FlipConfig, SweepConfig, MaxThrustConfig, StartGateConfig,
+                         SyncSettings),
     "duty_mapper": (DutyMapperSettings, SyncSettings),
     "rhex_sim": (RhexSimSettings, PlantFaults),
 }

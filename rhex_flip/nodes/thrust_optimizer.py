@@ -22,7 +22,7 @@ from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement,
 from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.control.quaternion import rotate
-from rhex_flip.control.start_gate import StartGate
+from rhex_flip.control.start_gate import StartGate, StartGateConfig
 from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_surface, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
@@ -80,7 +80,8 @@ class ThrustOptimizerNode(Node):
         self.order = StampOrder()
         self.answer = LastAnswer()
         self.last = None           # the latest Measurement
-        self.gate = StartGate(self.robot)
+        self.gate_cfg = declare_config(self, StartGateConfig)
+        self.gate = StartGate(self.robot, self.gate_cfg)
         self.goal = None
         self._fb_phase, self._fb_count = None, 0
         self._done_future = None
@@ -139,7 +140,7 @@ class ThrustOptimizerNode(Node):
         if self.order.jumped:   # a running flip aborts on the time step (FlipMachine: stale); rest is timed anew
             self.diag.error(f"sample stamps jumped back to {stamp_ns(stamp)} ns: a new timeline from here",
                             "time_jumps")
-            self.gate = StartGate(self.robot)
+            self.gate = StartGate(self.robot, self.gate_cfg)
         m = self.measurement(msgs)
         if m is None:
             if self.goal is not None and not self.machine.done:
