@@ -80,10 +80,8 @@ def test_an_open_bound_the_ros_range_cannot_express_is_refused_at_start():
 
 @pytest.mark.parametrize("node_class, name, bad", [
     (ThrustOptimizerNode, "controller", "magic"), (ThrustOptimizerNode, "lp_method", "simplex"),
-    (ToeStictionDetectorNode, "stiction_method", "magic"), (RhexSimNode, "fault.friction_profile", "ramp"),
-    (RhexSimNode, "clock_mode", "fast"),
-    (RhexSimNode, "sim.timestep", 0.0),            # in the descriptor's [0, 0.01], but the bound is open
-    (RhexSimNode, "sim.contact_timeconst", 0.0005)])  # below 2 x sim.timestep: a cross-check of SimParams
+    (ToeStictionDetectorNode, "stiction_method", "magic"), (AttitudeEstimatorNode, "accel_cutoff", 0.5),
+    (ThrustOptimizerNode, "start_gate.max_up_z", 0.5)])
 def test_a_run_time_change_the_spec_refuses_is_refused_with_its_reason_and_the_old_value_stays(node_class, name, bad):
     with Harness(node_class) as h:
         before = h.node.get_parameter(name).value

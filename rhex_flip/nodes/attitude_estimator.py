@@ -38,9 +38,11 @@ class AttitudeEstimatorNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("attitude_estimator", **node_kwargs)
         self.robot = declare_robot(self)
-        cfg = declare_config(self, AttitudeConfig)
+        cfg = declare_config(self, AttitudeConfig, apply=self.apply_config,
+                             takes_effect="applies at the next sample; the estimate is kept")
         self.gyro_noise = self.robot.gyro_noise_density   # for the published covariances (robot.yaml)
-        self.frame = declare_config(self, AttitudeEstimatorSettings).world_frame
+        self.frame = declare_config(self, AttitudeEstimatorSettings, apply=self.apply_settings,
+                                    takes_effect="applies at the next sample").world_frame
         self.est = AttitudeEstimator(cfg, robot=self.robot)
         self.diag = Diagnostics(self, "attitude")
         self.pub_imu = self.create_publisher(Imu, "imu/data", 10)
@@ -53,6 +55,14 @@ class AttitudeEstimatorNode(Node):
         self._last_ns = None
         self.order = StampOrder()
         self.answer = LastAnswer()
+
+    def apply_config(self, new: AttitudeConfig) -> str:
+        self.est.cfg = new   # the estimator reads its settings each sample; its state (attitude, bias) stays
+        return ""
+
+    def apply_settings(self, new: AttitudeEstimatorSettings) -> str:
+        self.frame = new.world_frame
+        return ""
 
     def kinematic_pitch(self, joints) -> float | None:
         """Pitch with the tail and the highest-propping toe on the ground (None if unknown)."""

@@ -37,8 +37,9 @@ class StartupError(RuntimeError):
     """The node cannot start: a parameter or file is invalid."""
 
 
-def _descriptor(s: spec.Spec, k: str, read_only: bool) -> ParameterDescriptor:
-    desc = ParameterDescriptor(description=s.description(), read_only=read_only, type=_TYPES[k].value)
+def _descriptor(s: spec.Spec, k: str, read_only: bool, note: str = "") -> ParameterDescriptor:
+    text = s.description() + (f" [{note}]" if note else "")
+    desc = ParameterDescriptor(description=text, read_only=read_only, type=_TYPES[k].value)
     if s.bounded and k in ("int", "float"):
         lo = -_RANGE_LIMIT if s.lo is None else s.lo
         hi = _RANGE_LIMIT if s.hi is None else min(s.hi, _RANGE_LIMIT)
@@ -57,8 +58,11 @@ def _to_ros(k: str, value):
     return [float(v) for v in value] if k == "vector" else value
 
 
+RESTART = "read-only: takes effect at restart"
+
+
 def declare_config(node: Node, cls, prefix: str | None = None, defaults=None, read_only: bool = False,
-                   complete: bool = False):
+                   complete: bool = False, apply=None, takes_effect: str = ""):
     """Declare the node parameters of a config class from its spec; returns the validated config.
 
     Names are prefix (default: the class's PREFIX) + each field's ROS name. A
@@ -68,10 +72,16 @@ def declare_config(node: Node, cls, prefix: str | None = None, defaults=None, re
     needed; its keys that are no parameter, e.g. SimParams.robot_override, go
     to the constructor). complete: the node must be given all of the
     parameters or none (a surface is one unit). The config's own validation
-    decides; its ParameterError becomes a StartupError. Run-time changes are
-    checked against the same spec: one the config refuses is refused with its
-    reason, and the old value stays.
+    decides; its ParameterError becomes a StartupError.
+
+    Run time: with apply(new_config) -> reason, a change is checked against
+    the same spec (one the config refuses is refused with its reason, the old
+    value stays) and handed to apply, which uses it (when: takes_effect, in
+    the description) or refuses it with its reason ("" : accepted). Without
+    apply the parameters are read-only: they take effect at restart.
     """
+    read_only = read_only or apply is None
+    note = RESTART if read_only else takes_effect
     prefix = spec.prefix_of(cls) if prefix is None else prefix
     table = [(f, s, spec.kind(cls, f), prefix + s.ros_name(f)) for f, s in spec.specs(cls).items() if s.declared]
     given = {}
@@ -105,22 +115,26 @@ def declare_config(node: Node, cls, prefix: str | None = None, defaults=None, re
         if not result.successful:
             raise StartupError(f"cannot set a default of {cls.__name__}: {result.reason}")
     for f, s, k, name in table:
-        node.set_descriptor(name, _descriptor(s, k, read_only))
-    _refuse_what_the_spec_refuses(node, config, {name: (f, k) for f, _, k, name in table})
+        node.set_descriptor(name, _descriptor(s, k, read_only, note))
+    if apply is not None:
+        _apply_what_the_spec_allows(node, config, {name: (f, k) for f, _, k, name in table}, apply)
     return config
 
 
-def _refuse_what_the_spec_refuses(node: Node, config, names: dict) -> None:
-    """Run-time changes: the config with the new values must validate (ranges, choices, cross-checks)."""
+def _apply_what_the_spec_allows(node: Node, config, names: dict, apply) -> None:
+    """Run-time changes: the config with the new values must validate (ranges, choices, cross-checks), then
+    apply() takes it or says why not."""
     def on_set(params):
         changes = {names[p.name][0]: _from_ros(names[p.name][1], p.value) for p in params if p.name in names}
-        if changes:
-            current = {f: _from_ros(k, node.get_parameter(name).value) for name, (f, k) in names.items()}
-            try:
-                dataclasses.replace(config, **{**current, **changes})
-            except ParameterError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
+        if not changes:
+            return SetParametersResult(successful=True)
+        current = {f: _from_ros(k, node.get_parameter(name).value) for name, (f, k) in names.items()}
+        try:
+            new = dataclasses.replace(config, **{**current, **changes})
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        reason = apply(new)
+        return SetParametersResult(successful=not reason, reason=reason or "")
     node.add_on_set_parameters_callback(on_set)
 
 
@@ -164,8 +178,12 @@ class SyncSettings:
 
 
 def declare_sync_timeout(node: Node) -> int:
-    """[ns] how long a node waits for all inputs of a sample before using the newest it has."""
-    return declare_config(node, SyncSettings).sync_timeout_ns
+    """[ns] how long a node waits for all inputs of a sample before using the newest it has (live: the node's
+    StampSync, node.sync, takes a change at once)."""
+    def apply(new: SyncSettings) -> str:
+        node.sync.max_wait_ns = new.sync_timeout_ns
+        return ""
+    return declare_config(node, SyncSettings, apply=apply, takes_effect="applies at once").sync_timeout_ns
 
 
 class Diagnostics:

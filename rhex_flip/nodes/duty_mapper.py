@@ -43,7 +43,8 @@ class DutyMapperNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("duty_mapper", **node_kwargs)
         robot = declare_robot(self)
-        timeout = declare_config(self, DutyMapperSettings).command_timeout
+        timeout = declare_config(self, DutyMapperSettings, apply=self.apply_settings,
+                                 takes_effect="applies at once").command_timeout
         self.mapper = DutyMapper(robot, command_timeout=timeout, state_timeout=timeout)
         self.diag = Diagnostics(self, "duty mapping")
         self.pub = self.create_publisher(MotorDuty, "motor/duty", 10)
@@ -59,13 +60,11 @@ class DutyMapperNode(Node):
         self._zeroed = False
         self._had_command = False
         self.order = StampOrder(strict=False)  # an equal stamp is the same sample's command again
-        self.add_post_set_parameters_callback(self.on_parameters_set)
 
-    def on_parameters_set(self, params):
-        """Apply a command_timeout at once (declare_config has refused the values its spec refuses)."""
-        for p in params:
-            if p.name == "command_timeout":
-                self.mapper.command_timeout = self.mapper.state_timeout = float(p.value)
+    def apply_settings(self, new: DutyMapperSettings) -> str:
+        """A run-time command_timeout (declare_config has refused what its spec refuses)."""
+        self.mapper.command_timeout = self.mapper.state_timeout = new.command_timeout
+        return ""
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

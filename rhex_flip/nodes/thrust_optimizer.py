@@ -60,11 +60,18 @@ class ThrustOptimizerNode(Node):
         super().__init__("thrust_optimizer", **node_kwargs)
         self.robot = declare_robot(self)
         self.surface = declare_surface(self)
-        settings = declare_config(self, ThrustOptimizerSettings)
+        between = "applies at the next goal; refused while a flip runs"
+        self.goal = None
+        settings = declare_config(self, ThrustOptimizerSettings, apply=self.apply_settings,
+                                  takes_effect="input_timeout applies at once; controller at the next goal")
         self.controller, self.input_timeout = settings.controller, settings.input_timeout
-        self.flip_cfg = declare_config(self, FlipConfig)
-        self.sweep_cfg = declare_config(self, SweepConfig)
-        self.thrust_cfg = declare_config(self, MaxThrustConfig)
+        self.flip_cfg = declare_config(self, FlipConfig, apply=lambda c: self.between_goals("flip_cfg", c),
+                                       takes_effect=between)
+        self.sweep_cfg = declare_config(self, SweepConfig, apply=lambda c: self.between_goals("sweep_cfg", c),
+                                        takes_effect=between)
+        self.thrust_cfg = declare_config(self, MaxThrustConfig, apply=lambda c: self.between_goals("thrust_cfg", c),
+                                         takes_effect=between)
+        self.running_controller = self.controller   # the machine's (a goal may name another)
         self.machine = self.make_machine(self.controller)
         self.diag = Diagnostics(self, "maximal thrust")
         self.pub_torque = self.create_publisher(HipTorque, "rhex/hip_torque", 10)
@@ -80,13 +87,30 @@ class ThrustOptimizerNode(Node):
         self.order = StampOrder()
         self.answer = LastAnswer()
         self.last = None           # the latest Measurement
-        self.gate_cfg = declare_config(self, StartGateConfig)
+        self.gate_cfg = declare_config(self, StartGateConfig, apply=self.apply_gate,
+                                       takes_effect="applies at once; the rest is timed anew")
         self.gate = StartGate(self.robot, self.gate_cfg)
-        self.goal = None
         self._fb_phase, self._fb_count = None, 0
         self._done_future = None
         self.action = ActionServer(self, SelfRight, "self_right", execute_callback=self.execute,
                                    goal_callback=self.on_goal, cancel_callback=lambda g: CancelResponse.ACCEPT)
+
+    # -- run-time parameters (declare_config has refused what the specs refuse) ------------
+    def between_goals(self, attribute: str, new) -> str:
+        if self.goal is not None:
+            return "a flip is running: change it between goals"
+        setattr(self, attribute, new)   # the next goal builds its machine from it
+        return ""
+
+    def apply_settings(self, new: ThrustOptimizerSettings) -> str:
+        if new.controller != self.controller and self.goal is not None:
+            return "a flip is running: change the controller between goals"
+        self.controller, self.input_timeout = new.controller, new.input_timeout
+        return ""
+
+    def apply_gate(self, new: StartGateConfig) -> str:
+        self.gate_cfg, self.gate = new, StartGate(self.robot, new)
+        return ""
 
     def make_machine(self, controller: str) -> FlipMachine:
         return make_machine(self.robot, self.surface, controller, self.flip_cfg, self.sweep_cfg, self.thrust_cfg)
@@ -193,7 +217,7 @@ class ThrustOptimizerNode(Node):
         self.answer.keep(stamp_ns(stamp), (self.pub_torque, msg))
         if self.pub_state.get_subscription_count():  # a publication less per cycle when nobody records it
             st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
-                           max_pitch=out.max_pitch, controller=self.controller)
+                           max_pitch=out.max_pitch, controller=self.running_controller)
             st.header.stamp = stamp
             self.pub_state.publish(st)
 
@@ -211,10 +235,8 @@ class ThrustOptimizerNode(Node):
             return GoalResponse.REJECT
         # Start now, before the acceptance is answered: the attempt begins at the
         # next sample whatever the executor's scheduling (reproducible in lockstep).
-        controller = goal.controller or self.controller
-        if controller != self.controller:
-            self.controller = controller
-            self.machine = self.make_machine(controller)
+        self.running_controller = goal.controller or self.controller
+        self.machine = self.make_machine(self.running_controller)   # with the parameters as they are now
         self.t_goal = self.last.t
         self.machine.start(self.t_goal, goal.max_thrusts or None)
         self.goal = _PendingGoal()

@@ -24,9 +24,10 @@ NOMINAL_DT = 0.002   # [s] the IMU period: the encoder velocity's time base when
 class ToeStictionDetectorNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("toe_stiction_detector", **node_kwargs)
-        robot = declare_robot(self)
-        cfg = declare_config(self, ContactConfig)
-        self.det = ToeContactDetector(robot, cfg)
+        self.robot = declare_robot(self)
+        cfg = declare_config(self, ContactConfig, apply=self.apply_config,
+                             takes_effect="applies at the next sample; the detector starts afresh")
+        self.det = ToeContactDetector(self.robot, cfg)
         self.diag = Diagnostics(self, "toe stiction")
         self.pub = self.create_publisher(ToeContact, "rhex/toe_contact", 10)
         self.sync = StampSync("att", ["joints"], self.on_sample, declare_sync_timeout(self))
@@ -38,6 +39,10 @@ class ToeStictionDetectorNode(Node):
         self.order = StampOrder()
         self.answer = LastAnswer()
         self._last_ns = None
+
+    def apply_config(self, new: ContactConfig) -> str:
+        self.det = ToeContactDetector(self.robot, new)
+        return ""
 
     def on_sample(self, msgs, exact):
         att, joints = msgs["att"], msgs["joints"]
