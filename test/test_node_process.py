@@ -93,3 +93,12 @@ def test_a_stop_signal_ends_a_busy_executable_cleanly(name, args, topic, msg_typ
             proc.kill()
     assert proc.returncode == 0, out[-2000:]
     assert "Traceback" not in out and "Exception in" not in out and "context is invalid" not in out, out[-2000:]
+
+
+@pytest.mark.parametrize("name, parameter", [("thrust_optimizer", "tail_force_margin"), ("rhex_sim", "clock_mode"),
+                                             ("flip_controller", "stiction_method")])
+def test_help_describes_the_node_and_its_parameters_and_exits(name, parameter):
+    exe = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / name
+    out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.startswith(f"usage: {name}") and f"`{parameter}`" in out.stdout and "Parameters of" in out.stdout

@@ -14,6 +14,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -279,8 +280,28 @@ def _stop_on_signals() -> threading.Event:
     return stop
 
 
+def _wants_help(args) -> bool:
+    argv = list(sys.argv[1:] if args is None else args[1:])
+    argv = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
+    return "-h" in argv or "--help" in argv
+
+
+def usage(node_classes) -> str:
+    """What --help prints: each node's docstring and its parameters (from the specs)."""
+    from rhex_flip.nodes.parameter_docs import node_help
+    exe = Path(sys.argv[0]).name
+    out = [f"usage: {exe} [--help] [--ros-args -p NAME:=VALUE ... --params-file FILE ...]", ""]
+    for cls in node_classes:
+        module = sys.modules[cls.__module__]
+        out += [(module.__doc__ or "").strip(), "", node_help(cls), ""]
+    return "\n".join(out)
+
+
 def main_for_all(node_classes, args=None) -> int:
     """main() for one or several nodes in one process, on one EventsExecutor."""
+    if _wants_help(args):
+        print(usage(node_classes))
+        return 0
     names = ", ".join(c.__name__ for c in node_classes)
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

@@ -33,6 +33,14 @@ SHARED = {"robot.*": (RobotParams, "config/robot.yaml; read-only; every node"),
           "sim.*": (SimParams, "sim_params_file (default config/sim.yaml); rhex_sim")}
 
 
+def node_help(node_class) -> str:
+    """The parameter table of one node (its name from the class's module), for --help."""
+    node = node_class.__module__.rsplit(".", 1)[-1]
+    shared = [f"{group}: {where}" for group, (cls, where) in SHARED.items() if node in where or "every node" in where]
+    return "\n".join([f"Parameters of {node}:", "", spec.markdown_table(*NODE_CONFIGS[node]), "",
+                       "Also: " + "; ".join(shared) + " (docs/PARAMETERS.md)"])
+
+
 def document() -> str:
     out = ["# Node parameters", "",
            "Generated from the config specs (rhex_flip.spec) by `python -m rhex_flip.nodes.parameter_docs`;",
