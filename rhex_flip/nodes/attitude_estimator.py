@@ -15,7 +15,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
 from rhex_flip.model import kinematics as kin
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip.spec import param, validate
@@ -48,9 +48,10 @@ class AttitudeEstimatorNode(Node):
         self.pub_imu = self.create_publisher(Imu, "imu/data", 10)
         self.pub_att = self.create_publisher(Attitude, "rhex/attitude", 10)
         self.sync = StampSync("imu", ["joints"], self.on_sample, declare_sync_timeout(self))
-        self.create_subscription(Imu, "imu/data_raw", lambda m: self.sync.put("imu", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+        qos = declare_sensor_qos(self)
+        self.create_subscription(Imu, "imu/data_raw", lambda m: self.sync.put("imu", stamp_ns(m.header.stamp), m, wall_ns()), qos)
         self.create_subscription(JointState, "joint_states",
-                                 lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+                                 lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), qos)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._last_ns = None
         self.order = StampOrder()

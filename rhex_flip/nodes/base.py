@@ -22,6 +22,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
@@ -176,6 +177,28 @@ class SyncSettings:
     @property
     def sync_timeout_ns(self) -> int:
         return int(self.input_sync_timeout * 1e9)
+
+
+SENSOR_QOS = ("sensor_data", "reliable")
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorQosSettings:
+    """How the nodes subscribe to the robot's sensor topics (imu/data_raw, joint_states, battery)."""
+
+    sensor_qos: str = param("sensor_data", "QoS of the sensor subscriptions: sensor_data (best effort, depth 10, "
+                            "REP-2003: matches best-effort and reliable drivers alike) or reliable (a lockstep "
+                            "simulation, where no sample may be lost)", choices=SENSOR_QOS)
+
+    def __post_init__(self):
+        spec.validate(self)
+
+
+def declare_sensor_qos(node: Node) -> QoSProfile:
+    """The QoS profile of the node's sensor subscriptions (read-only: takes effect at restart)."""
+    if declare_config(node, SensorQosSettings).sensor_qos == "reliable":
+        return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    return qos_profile_sensor_data
 
 
 def declare_sync_timeout(node: Node) -> int:

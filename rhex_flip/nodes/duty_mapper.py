@@ -21,7 +21,7 @@ from sensor_msgs.msg import BatteryState, JointState
 from rhex_flip.control.duty_map import DutyMapper
 from rclpy.clock import Clock, ClockType
 
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
 from rhex_flip.spec import param, validate
@@ -53,8 +53,9 @@ class DutyMapperNode(Node):
         self.battery = StampedHistory()
         self.create_subscription(HipTorque, "rhex/hip_torque",
                                  lambda m: self.sync.put("torque", stamp_ns(m.header.stamp), m, wall_ns()), 10)
-        self.create_subscription(JointState, "joint_states", self.on_joint_state, 10)
-        self.create_subscription(BatteryState, "battery", self.on_battery, 10)
+        qos = declare_sensor_qos(self)
+        self.create_subscription(JointState, "joint_states", self.on_joint_state, qos)
+        self.create_subscription(BatteryState, "battery", self.on_battery, qos)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(timeout / 2.0, self.on_watchdog)
         self._zeroed = False

@@ -11,7 +11,7 @@ from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.control.start_gate import StartGateConfig
 from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorSettings
-from rhex_flip.nodes.base import SyncSettings
+from rhex_flip.nodes.base import SensorQosSettings, SyncSettings
 from rhex_flip.nodes.duty_mapper import DutyMapperSettings
 from rhex_flip.nodes.rhex_sim import RhexSimSettings
 from rhex_flip.nodes.thrust_optimizer import ThrustOptimizerSettings
@@ -20,11 +20,11 @@ from rhex_flip.sim.sim_params import SimParams
 
 # node -> the configs it declares (declare_config), besides robot.* (every node) and surface.*
 NODE_CONFIGS = {
-    "attitude_estimator": (AttitudeEstimatorSettings, AttitudeConfig, SyncSettings),
-    "toe_stiction_detector": (ContactConfig, SyncSettings),
+    "attitude_estimator": (AttitudeEstimatorSettings, AttitudeConfig, SyncSettings, SensorQosSettings),
+    "toe_stiction_detector": (ContactConfig, SyncSettings, SensorQosSettings),
     "thrust_optimizer": (ThrustOptimizerSettings, FlipConfig, SweepConfig, MaxThrustConfig, StartGateConfig,
-                         SyncSettings),
-    "duty_mapper": (DutyMapperSettings, SyncSettings),
+                         SyncSettings, SensorQosSettings),
+    "duty_mapper": (DutyMapperSettings, SyncSettings, SensorQosSettings),
     "rhex_sim": (RhexSimSettings, PlantFaults),
 }
 SHARED = {"robot.*": (RobotParams, "config/robot.yaml; read-only; every node"),

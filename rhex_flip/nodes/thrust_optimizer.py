@@ -23,7 +23,7 @@ from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.start_gate import StartGate, StartGateConfig
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_surface, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_surface, declare_sensor_qos, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
 from rhex_flip.spec import ParameterError, check_field, param, validate
@@ -80,8 +80,9 @@ class ThrustOptimizerNode(Node):
         put = self.sync.put
         self.create_subscription(ToeContact, "rhex/toe_contact", lambda m: put("contact", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_subscription(Attitude, "rhex/attitude", lambda m: put("att", stamp_ns(m.header.stamp), m, wall_ns()), 10)
-        self.create_subscription(JointState, "joint_states", lambda m: put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
-        self.create_subscription(BatteryState, "battery", self.on_battery, 10)
+        qos = declare_sensor_qos(self)
+        self.create_subscription(JointState, "joint_states", lambda m: put("joints", stamp_ns(m.header.stamp), m, wall_ns()), qos)
+        self.create_subscription(BatteryState, "battery", self.on_battery, qos)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.battery = StampedHistory()
         self.order = StampOrder()

@@ -13,7 +13,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip_msgs.msg import Attitude, ToeContact
@@ -34,7 +34,8 @@ class ToeStictionDetectorNode(Node):
         self.create_subscription(Attitude, "rhex/attitude",
                                  lambda m: self.sync.put("att", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         self.create_subscription(JointState, "joint_states",
-                                 lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+                                 lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()),
+                                 declare_sensor_qos(self))
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.order = StampOrder()
         self.answer = LastAnswer()

@@ -27,8 +27,9 @@ def graph_parameters(surface: str = "linoleum", controller: str = "model_based",
                      overrides: dict | None = None) -> dict:
     """The per-node ros__parameters of a flip trial, as a parameter-file mapping."""
     lockstep = clock_mode == "lockstep"
-    # Lockstep: every input of a sample will come, so wait for it (determinism).
-    common = {"use_sim_time": lockstep, "input_sync_timeout": 1.0 if lockstep else 0.005}
+    # Lockstep: every input of a sample will come, so wait for it (determinism), and lose none (reliable).
+    common = {"use_sim_time": lockstep, "input_sync_timeout": 1.0 if lockstep else 0.005,
+              "sensor_qos": "reliable" if lockstep else "sensor_data"}
     doc = {name: {"ros__parameters": dict(common)} for name in NODES}
     # Lockstep never steps without the answer while the graph is alive (a loaded
     # machine must not change the outcome); 2 s bounds the wait when a node died.
