@@ -27,7 +27,7 @@ EXECUTABLES = {
     "flip_trial": "rhex_flip.trial.flip_trial:main",
     "flip_record": "rhex_flip.trial.recorder:main",
     "flip_report": "rhex_flip.trial.report:main",
-    "flip_model_fit": "rhex_flip.trial.model_fit:main",
+    "flip_model_fit": "rhex_flip.trial.model_fit_report:main",
     "flip_sweep": "rhex_flip.trial.sweep:main",
     "model_bench": "rhex_flip.bench.model_bench:main",
     "sim_bench": "rhex_flip.bench.sim_bench:main",

@@ -14,7 +14,8 @@ from rhex_flip.model.motor import duty_from_torque
 from rhex_flip.model.params import load_robot
 from rhex_flip.nodes.duty_mapper import DutyMapperNode
 from rhex_flip.trial.bag_io import load_trial
-from rhex_flip.trial.runner import KillPlan, TrialError, TrialOptions, run_trial
+from rhex_flip.trial.kill_plan import KillPlan
+from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial
 from rhex_flip_msgs.msg import HipTorque, MotorDuty
 from node_harness import Harness, stamp
 from test_bad_input import battery, joints, torque

@@ -9,8 +9,8 @@ from rhex_flip.model.params import ParameterError, load_robot, load_surface
 from rhex_flip.sim.faults import FaultySimulator, PlantFaults
 from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.sim.simulator import Simulator
-from rhex_flip.trial import sweep
 from rhex_flip.trial.runner import TrialOptions, run_trial
+from rhex_flip.trial.sweep_scenarios import FAULTS, Scenario
 
 ROBOT, SURFACE = load_robot(), load_surface("linoleum")
 PUSH = np.array([0.3, 0.3, -0.2, -0.2, 0.1, 0.1])  # some duty that moves the legs
@@ -84,13 +84,13 @@ def test_toe_friction_follows_each_toes_x_and_slows_a_pushing_robot():
 
 
 def test_sweep_fault_scenarios_parse_and_name_their_preset():
-    sc = sweep.Scenario.parse("carpet+latency_5ms")
+    sc = Scenario.parse("carpet+latency_5ms")
     assert (sc.surface, sc.controller, sc.fault, sc.name) == ("carpet", "model_based", "latency_5ms",
                                                               "carpet+latency_5ms")
-    assert sweep.Scenario.parse("linoleum:open_loop+imu_drop_10").name == "linoleum:open_loop+imu_drop_10"
+    assert Scenario.parse("linoleum:open_loop+imu_drop_10").name == "linoleum:open_loop+imu_drop_10"
     with pytest.raises(ValueError, match="fault must be one of"):
-        sweep.Scenario.parse("carpet+meteor")
-    for preset in sweep.FAULTS.values():  # every preset is a valid rhex_sim fault setting
+        Scenario.parse("carpet+meteor")
+    for preset in FAULTS.values():  # every preset is a valid rhex_sim fault setting
         plant = {k.removeprefix("fault."): v for k, v in preset.items()
                  if k not in ("fault.imu_drop_rate", "fault.sensor_latency")}
         PlantFaults.from_dict(plant)
@@ -154,6 +154,6 @@ def test_imu_drops_are_seeded_and_the_simulator_does_not_wait_for_them(tmp_path)
 def test_carpet_flips_on_a_21_volt_battery(tmp_path):
     """Reliability target: the battery sagging from 23.5 to 21 V at the goal still flips carpet."""
     runs = [run_trial(TrialOptions(surface="carpet", seed=seed, single_process=True, bag=str(tmp_path / f"s{seed}"),
-                                   after_flip=0.3, overrides={"rhex_sim": dict(sweep.FAULTS["battery_21V"])}))
+                                   after_flip=0.3, overrides={"rhex_sim": dict(FAULTS["battery_21V"])}))
             for seed in (1, 2)]
     assert all(s.success for s in runs), [s.message for s in runs]

@@ -12,6 +12,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from rhex_flip.model.params import config_dir, load_robot, load_surface
 from rhex_flip.trial import model_fit as mf
+from rhex_flip.trial import model_fit_report
 from rhex_flip.trial.runner import TrialOptions, run_trial
 
 # The sim's plant reproduces the paper's procedure only over the tail-down part of the thrust and with the
@@ -42,7 +43,7 @@ def bags(tmp_path_factory):
 
 
 def best_mu_t(capsys, argv) -> float:
-    assert mf.main(argv) == 0
+    assert model_fit_report.main(argv) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("best mu_t = "))
     return float(line.split()[3])
 
@@ -85,7 +86,7 @@ def test_fit_recovers_the_mu_t_that_generated_the_pitch_rate(bags):
 
 
 def test_cli_writes_the_fig8_table_csv_and_figure_next_to_the_first_bag(bags, capsys):
-    assert mf.main(bags["linoleum"]) == 0
+    assert model_fit_report.main(bags["linoleum"]) == 0
     out = capsys.readouterr().out
     first = Path(bags["linoleum"][0])
     rows = list(csv.DictReader((first / "model_fit.csv").open()))
@@ -161,5 +162,5 @@ def test_cli_refuses_a_bag_without_the_suites_topics(tmp_path, capsys):
     empty = tmp_path / "empty"
     with Writer(empty, version=9, storage_plugin=StoragePlugin.MCAP):
         pass
-    assert mf.main([str(empty)]) == 2
+    assert model_fit_report.main([str(empty)]) == 2
     assert "no messages on rhex/attitude" in capsys.readouterr().err

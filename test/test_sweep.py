@@ -8,7 +8,8 @@ from collections import Counter
 
 import pytest
 
-from rhex_flip.trial import sweep
+from rhex_flip.trial import sweep, sweep_table
+from rhex_flip.trial.sweep_scenarios import Scenario
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +52,7 @@ def test_table_values_are_those_of_the_per_trial_json(swept):
         assert float(row["max_pitch_std"]) == pytest.approx(statistics.pstdev(pitch), rel=1e-4, abs=1e-6)
         tails = [r["tail_lift_max"] for r in mine]
         assert float(row["tail_lift_max"]) == pytest.approx(max(tails), rel=1e-5)
-        assert int(row["tail_down"]) == sum(t <= sweep.TAIL_DOWN for t in tails)
+        assert int(row["tail_down"]) == sum(t <= sweep_table.TAIL_DOWN for t in tails)
         assert all(len(r["thrust_apex"]) == r["thrusts"] for r in mine)
         assert float(row["apex_1"]) == pytest.approx(statistics.fmean(r["thrust_apex"][0] for r in mine), rel=1e-5)
         reported = [r for r in mine if r["flip_time"] is not None]  # the controller reached FLIPPED
@@ -95,7 +96,7 @@ def test_summary_counts_failed_runs_apart_and_thrusts_over_reported_flips():
          "tail_lift_max": 0.012, "stick_delay": 0.040, "thrust_apex": [1.45], "thrust_peak_energy": [18.0],
          "wall_time": 3.0, "error": None},
     ]
-    (row,) = sweep.summarise(recs, [sweep.Scenario("carpet")])
+    (row,) = sweep_table.summarise(recs, [Scenario("carpet")])
     assert (row["trials"], row["errors"], row["successes"], row["flipped_reported"]) == (5, 1, 3, 4)
     assert row["success_rate"] == pytest.approx(0.6)
     assert (row["thrusts_mode"], row["thrusts_min"], row["thrusts_max"]) == (1, 1, 3)
@@ -106,22 +107,22 @@ def test_summary_counts_failed_runs_apart_and_thrusts_over_reported_flips():
     assert (row["stick_on_time"], row["stick_known"]) == (2, 4) and row["stick_delay_min"] == pytest.approx(-0.05)
     assert row["apex_1"] == pytest.approx((1.4 + 0.7 + 1.6 + 1.45) / 4) and row["apex_3"] == pytest.approx(1.5)
     assert row["mu_t"] == 0.7 and row["paper_success"] == "100 %"
-    md = sweep.markdown([row], [1, 2, 3, 4, 5, 6])
+    md = sweep_table.markdown([row], [1, 2, 3, 4, 5, 6])
     assert ("| carpet | 0.7 | 5, 1 could not run | 60 % (3/5) | 2/5 | 1 (1-3) | 10 (30), 2/4 <= 10 "
             "| +15 (-50..+40), 2/4 in 0-30 | 1.29 / 0.80 / 1.50 | 17.2 / 14.0 / 19.0 | 1.33 ± 0.32 "
             "| 1.075 ± 0.826 |") in md
 
 
 def test_scenarios_name_a_surface_and_optionally_a_controller_and_a_plant():
-    assert sweep.Scenario.parse("linoleum:open_loop") == sweep.Scenario("linoleum", "open_loop")
-    assert sweep.Scenario.parse("carpet").name == "carpet"
-    assert sweep.Scenario.parse("carpet:open_loop@model") == sweep.Scenario("carpet", "open_loop", "", "model")
+    assert Scenario.parse("linoleum:open_loop") == Scenario("linoleum", "open_loop")
+    assert Scenario.parse("carpet").name == "carpet"
+    assert Scenario.parse("carpet:open_loop@model") == Scenario("carpet", "open_loop", "", "model")
     with pytest.raises(ValueError, match="controller"):
-        sweep.Scenario.parse("carpet:magic")
+        Scenario.parse("carpet:magic")
     with pytest.raises(ValueError, match="plant"):
-        sweep.Scenario.parse("carpet@lego")
+        Scenario.parse("carpet@lego")
     with pytest.raises(ValueError, match="mujoco plant only"):
-        sweep.Scenario.parse("carpet@model+imu_drop_10")
+        Scenario.parse("carpet@model+imu_drop_10")
     assert sweep.main(["--scenarios", "moon_dust", "--out", "/nonexistent/x"]) == 2
 
 

@@ -52,7 +52,7 @@ from std_srvs.srv import Trigger
 from rhex_flip.nodes.base import make_executor, spin
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.trial.graph import InProcessGraph, graph_parameters, parameter_files
-from rhex_flip.trial.runner import _node_commands, _start_processes, _stop_processes
+from rhex_flip.trial.processes import node_commands, start_processes, stop_processes
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, HipTorque, MotorDuty, ToeContact
 
@@ -181,11 +181,11 @@ def run_separate(duration: float, composed: bool = False) -> Result:
     """Five node processes or, composed, rhex_sim and flip_controller (the four controller nodes in one)."""
     with tempfile.TemporaryDirectory(prefix="rhex_bench_") as tmp:
         doc = graph_parameters(clock_mode="realtime")
-        commands = _node_commands(parameter_files("linoleum", doc, tmp))
+        commands = node_commands(parameter_files("linoleum", doc, tmp))
         if composed:
             sim = commands["rhex_sim"]
             commands = {"rhex_sim": sim, "flip_controller": [str(Path(sim[0]).with_name("flip_controller")), *sim[1:]]}
-        procs = _start_processes(commands, Path(tmp))
+        procs = start_processes(commands, Path(tmp))
         try:
             context = rclpy.Context()
             rclpy.init(context=context)
@@ -203,7 +203,7 @@ def run_separate(duration: float, composed: bool = False) -> Result:
             context.try_shutdown()
             return res
         finally:
-            _stop_processes(procs)
+            stop_processes(procs)
 
 
 def run_single(duration: float) -> Result:
@@ -257,12 +257,12 @@ def floor_node(name: str) -> int:
 def run_floor(duration: float) -> Result:
     """The five-process graph with nodes that compute nothing (see the module's docstring)."""
     with tempfile.TemporaryDirectory(prefix="rhex_floor_") as tmp:
-        procs = _start_processes({n: [sys.executable, "-m", "rhex_flip.bench.latency_bench", "--floor-node", n]
+        procs = start_processes({n: [sys.executable, "-m", "rhex_flip.bench.latency_bench", "--floor-node", n]
                                   for n in FLOOR_NODES}, Path(tmp))
         try:
             return _measure_floor(duration, procs)
         finally:
-            _stop_processes(procs)
+            stop_processes(procs)
 
 
 def _measure_floor(duration: float, procs: dict) -> Result:

@@ -121,7 +121,9 @@ class Trial:
 
     duration [s]: from the first to the last message of the bag.
 
-    series[key]["t"] is the receive (log) time [s] since start_ns; the other
+    series[key]["t"] is the receive (log) time [s] since start_ns and, for
+    messages with a std_msgs/Header, series[key]["stamp"] the header stamp [ns]
+    (the sensor sample a message answers: what joins topics exactly); the other
     entries are FIELDS[key], one row per message (array fields give 2-D arrays,
     nested messages such as a Point their fields). A key is missing when its
     topic is absent or empty, a field when the topic's messages lack it.
@@ -174,19 +176,19 @@ def _stack(values: list) -> np.ndarray:
         return out
 
 
-def load_trial(bag: str | Path, namespace: str | None = None) -> Trial:
-    """Read a rosbag2 bag (MCAP or sqlite3) into a Trial."""
+def load_trial(bag: str | Path, namespace: str | None = None, keys=None) -> Trial:
+    """Read a rosbag2 bag (MCAP or sqlite3) into a Trial; keys: the FIELDS keys to read (default all)."""
     bag = Path(bag)
     suite = suite_typestore()
     with AnyReader([bag], default_typestore=suite) as reader:
         names = list(reader.topics)
-        keys = {topic_for(key, names, namespace): key for key in FIELDS}
-        keys.pop(None, None)
+        served = {topic_for(key, names, namespace): key for key in (FIELDS if keys is None else keys)}
+        served.pop(None, None)
         times: dict[str, list[int]] = defaultdict(list)
         values: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
         for conn, stamp, raw in reader.messages():
             times[conn.topic].append(stamp)
-            key = keys.get(conn.topic)
+            key = served.get(conn.topic)
             if key is None:
                 continue
             store = reader.typestore if conn.msgtype in reader.typestore.types else suite
@@ -194,6 +196,9 @@ def load_trial(bag: str | Path, namespace: str | None = None) -> Trial:
             for field in FIELDS[key]:
                 if hasattr(msg, field):
                     values[key][field].append(_plain(getattr(msg, field)))
+            header = getattr(msg, "header", None)
+            if header is not None:
+                values[key]["stamp"].append(header.stamp.sec * 1_000_000_000 + header.stamp.nanosec)
         types = {name: info.msgtype for name, info in reader.topics.items()}
     # reader.messages() yields in log-time order: each list is sorted.
     stamps = {name: np.asarray(times[name], dtype=np.int64) for name in names}
@@ -204,7 +209,7 @@ def load_trial(bag: str | Path, namespace: str | None = None) -> Trial:
                                float(t[-1]) if len(t) else np.nan) for name, t in secs.items()}
     # a field that only some of a topic's messages had (two definitions in one bag) is left out
     series = {key: {"t": secs[topic], **{f: _stack(v) for f, v in values[key].items() if len(v) == len(secs[topic])}}
-              for topic, key in keys.items() if len(secs[topic])}
+              for topic, key in served.items() if len(secs[topic])}
     return Trial(bag, start, duration, topics, series)
 
 

@@ -1,17 +1,15 @@
 """One flip trial: bring up the simulated RHex and the four controller nodes, record
 everything to a rosbag2 bag, send the SelfRight goal, and summarise the outcome.
 
-The nodes run as separate processes from the installed executables (what
-`ros2 run` starts) or, with single_process, in this process (trial.graph).
+The nodes run as separate processes from the installed executables
+(trial.processes; --kill: trial.kill_plan) or, with single_process, in this
+process (trial.graph).
 A client node in this process sends the goal, follows the feedback and owns
 the bag recorder. Lockstep (default) runs on sim time and is deterministic.
 """
 from __future__ import annotations
 
 import math
-import os
-import signal
-import subprocess
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -19,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from ament_index_python.packages import get_package_prefix
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -30,16 +27,14 @@ from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.trial import metrics
-from rhex_flip.trial.graph import CONTROLLER_NODES, NODES, InProcessGraph, graph_parameters, parameter_files, ros_args
+from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, parameter_files
+from rhex_flip.trial.kill_plan import KillPlan, Killer
+from rhex_flip.trial.processes import TrialError, check_alive, keep_logs, node_commands, start_processes, stop_processes
 from rhex_flip.trial.recorder import BagRecorder
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, BodyState, FlipState, HipTorque
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
-
-
-class TrialError(RuntimeError):
-    """The trial could not run (as opposed to: it ran and the robot did not flip)."""
 
 
 @dataclass
@@ -182,101 +177,9 @@ def _with_pause(opts: TrialOptions) -> dict:
     return out
 
 
-@dataclass
-class KillPlan:
-    """TrialOptions.kill parsed: "NODE@PHASE[+RESTART_DELAY]"."""
-
-    node: str
-    phase: Phase
-    restart_delay: float | None = None
-
-    @classmethod
-    def parse(cls, text: str) -> "KillPlan":
-        node, at, rest = text.partition("@")
-        phase, plus, delay = rest.partition("+")
-        if not at or node not in CONTROLLER_NODES:
-            raise TrialError(f"--kill {text!r}: expected NODE@PHASE[+RESTART_DELAY] with NODE one of "
-                             f"{', '.join(CONTROLLER_NODES)}")
-        try:
-            ph = Phase[phase]
-        except KeyError:
-            raise TrialError(f"--kill {text!r}: phase must be one of {', '.join(p.name for p in Phase)}") from None
-        try:
-            d = float(delay) if plus else None
-        except ValueError:
-            d = math.nan
-        if d is not None and not 0.0 <= d <= 60.0:
-            raise TrialError(f"--kill {text!r}: restart delay must be a number of seconds in [0, 60]")
-        return cls(node, ph, d)
-
-
-class _Killer:
-    """Kills and restarts one node process as its KillPlan says; the others must stay alive."""
-
-    def __init__(self, plan: KillPlan | None, procs: dict, commands: dict, log_dir: Path):
-        self.plan, self.procs, self.commands, self.log_dir = plan, procs, commands, log_dir
-        self.t_kill = self.t_restart = None
-        self.wall_restart = None  # time.monotonic() of the restart
-
-    @property
-    def down(self) -> bool:
-        return self.t_kill is not None and self.t_restart is None
-
-    def check_alive(self):
-        _check_alive({n: p for n, p in self.procs.items() if not (self.down and n == self.plan.node)})
-
-    def poll(self, client: "_Client") -> None:
-        plan = self.plan
-        if plan is None:
-            return
-        if self.t_kill is None and client.phase == plan.phase:
-            proc = self.procs[plan.node]
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-            self.t_kill = client.t
-        elif self.down and plan.restart_delay is not None and client.t >= self.t_kill + plan.restart_delay:
-            log = open(self.log_dir / f"{plan.node}.log", "a")
-            self.procs[plan.node] = subprocess.Popen(self.commands[plan.node], stdout=log, stderr=subprocess.STDOUT,
-                                                     env=dict(os.environ), start_new_session=True)
-            self.t_restart, self.wall_restart = client.t, time.monotonic()
-
-    def record(self) -> dict | None:
-        if self.plan is None:
-            return None
-        return dict(node=self.plan.node, phase=self.plan.phase.name, restart_delay=self.plan.restart_delay,
-                    t_kill=self.t_kill, t_restart=self.t_restart)
-
-
 def _default_bag(opts: TrialOptions) -> Path:
     stamp = time.strftime("%Y%m%d_%H%M%S")
     return Path("trials") / f"{opts.surface}_{opts.controller}_s{opts.seed}_{stamp}"
-
-
-def _node_commands(files: list[str]) -> dict[str, list[str]]:
-    lib = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip"
-    return {name: [str(lib / name), *ros_args(files)] for name in NODES}
-
-
-def _start_processes(commands: dict[str, list[str]], log_dir: Path) -> dict[str, subprocess.Popen]:
-    procs = {}
-    for name, cmd in commands.items():
-        log = open(log_dir / f"{name}.log", "w")
-        procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                       env=dict(os.environ), start_new_session=True)
-    return procs
-
-
-def _stop_processes(procs: dict[str, subprocess.Popen]):
-    for p in procs.values():
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + 5.0
-    for p in procs.values():
-        try:
-            p.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSummary:
@@ -293,7 +196,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
     t_wall = time.monotonic()
     tmp = tempfile.TemporaryDirectory(prefix="rhex_trial_")
     graph, procs, context = None, {}, None
-    killer = _Killer(None, procs, {}, Path(tmp.name))
+    killer = Killer(None, procs, {}, Path(tmp.name))
     try:
         if opts.single_process:
             graph = InProcessGraph(opts.surface, opts.controller, opts.seed, clock_mode, opts.sim_params_file,
@@ -302,9 +205,9 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         else:
             doc = graph_parameters(opts.surface, opts.controller, opts.seed, clock_mode, opts.sim_params_file,
                                    _with_pause(opts))
-            commands = _node_commands(parameter_files(opts.surface, doc, tmp.name))
-            procs.update(_start_processes(commands, Path(tmp.name)))
-            killer = _Killer(plan, procs, commands, Path(tmp.name))
+            commands = node_commands(parameter_files(opts.surface, doc, tmp.name))
+            procs.update(start_processes(commands, Path(tmp.name)))
+            killer = Killer(plan, procs, commands, Path(tmp.name))
             context = rclpy.Context()
             rclpy.init(context=context)
             executor = make_executor(context)
@@ -315,24 +218,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             result = _drive(client, executor, opts, killer, t_wall, stop)
             _linger(executor, client, opts.after_flip, t_wall, opts.wall_timeout, killer)
         summary.bag = str(recorder.path)
-        if result is not None:
-            # Success: the controller saw the flip and, where ground truth exists, the robot
-            # really came to lie right side up.
-            upright = client.upright()
-            summary.success = bool(result.success) and upright is not False
-            summary.thrusts = int(result.thrusts)
-            summary.max_pitch, summary.message = float(result.max_pitch), result.message
-            summary.flip_time = float(result.duration) if result.success else None
-        else:
-            summary.message = "stopped before the result"
-        plant, _ = load_sim_params(opts.sim_params_file).plant(load_robot(), load_surface(opts.surface))
-        for key, value in client.measured(plant).items():
-            if value is not None or key != "max_pitch":
-                setattr(summary, key, value)
-        summary.peak_energy = client.peak_energy if math.isfinite(client.peak_energy) else None
-        summary.max_pitch_error = client.pitch_error()
-        summary.sim_time = max(client.t, 0.0)
-        summary.kill = killer.record()
+        _fill_summary(summary, client, result, opts, killer)
         client.destroy_node()
     finally:
         if graph is not None:
@@ -340,8 +226,8 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         elif context is not None:
             context.try_shutdown()
         if procs:
-            _stop_processes(procs)
-            logs = _keep_logs(Path(tmp.name), procs, bag)
+            stop_processes(procs)
+            logs = keep_logs(Path(tmp.name), procs, bag)
         tmp.cleanup()
     summary.wall_time = time.monotonic() - t_wall
     if procs and not summary.sim_time:
@@ -349,31 +235,34 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
     return summary
 
 
-def _keep_logs(log_dir: Path, procs: dict, bag: Path) -> dict[str, str]:
-    """Copy the nodes' console logs into the bag folder (logs/NODE.log); returns their tails."""
-    tails = {}
-    keep = bag / "logs" if bag.is_dir() else None
-    if keep is not None:
-        keep.mkdir(exist_ok=True)
-    for name in procs:
-        text = (log_dir / f"{name}.log").read_text(errors="replace")
-        if keep is not None:
-            (keep / f"{name}.log").write_text(text)
-        tails[name] = text[-2000:]
-    return tails
-
-
-def _check_alive(procs):
-    dead = [n for n, p in procs.items() if p.poll() is not None]
-    if dead:
-        raise TrialError(f"node process(es) exited: {', '.join(dead)}")
+def _fill_summary(summary: TrialSummary, client: _Client, result, opts: TrialOptions, killer: Killer):
+    """The outcome: the action's result (None: none came) checked against the ground truth, and the client's
+    figures."""
+    if result is not None:
+        # Success: the controller saw the flip and, where ground truth exists, the robot
+        # really came to lie right side up.
+        upright = client.upright()
+        summary.success = bool(result.success) and upright is not False
+        summary.thrusts = int(result.thrusts)
+        summary.max_pitch, summary.message = float(result.max_pitch), result.message
+        summary.flip_time = float(result.duration) if result.success else None
+    else:
+        summary.message = "stopped before the result"
+    plant, _ = load_sim_params(opts.sim_params_file).plant(load_robot(), load_surface(opts.surface))
+    for key, value in client.measured(plant).items():
+        if value is not None or key != "max_pitch":
+            setattr(summary, key, value)
+    summary.peak_energy = client.peak_energy if math.isfinite(client.peak_energy) else None
+    summary.max_pitch_error = client.pitch_error()
+    summary.sim_time = max(client.t, 0.0)
+    summary.kill = killer.record()
 
 
 def _call(client: _Client, executor, service, procs):
     future = service.call_async(Trigger.Request())
     while not future.done():
         executor.spin_once(timeout_sec=0.02)
-        _check_alive(procs)
+        check_alive(procs)
 
 
 def _start_when_connected(client: _Client, executor, recorder: BagRecorder, procs, t_wall, wall_timeout):
@@ -382,7 +271,7 @@ def _start_when_connected(client: _Client, executor, recorder: BagRecorder, proc
     wanted = [t for t in recorder.counts if not t.startswith("/self_right")]
     while time.monotonic() - t_wall < wall_timeout:
         executor.spin_once(timeout_sec=0.02)
-        _check_alive(procs)
+        check_alive(procs)
         names = set(client.get_node_names())
         if (set(NODES) <= names and start.service_is_ready() and client.action.server_is_ready()
                 and all(client.count_publishers(t) > 0 for t in wanted)):
@@ -393,63 +282,117 @@ def _start_when_connected(client: _Client, executor, recorder: BagRecorder, proc
     _call(client, executor, start, procs)
 
 
-def _drive(client: _Client, executor, opts: TrialOptions, killer: _Killer, t_wall: float, stop):
+_WAIT = "wait"  # a drive step's verdict: this turn is over, spin again
+
+
+@dataclass
+class _Finished:
+    """A drive step's verdict: the drive is over, with the action's result (None: none came)."""
+
+    result: object = None
+
+
+def _drive(client: _Client, executor, opts: TrialOptions, killer: Killer, t_wall: float, stop):
     """Spin until the action result, a timeout or stop(); returns the result or None."""
-    goal_future = result_future = None
-    t_goal = next_try = None
-    procs = killer.procs
-    lost_goal = False  # the optimizer holding the goal was killed
+    goal = _Goal(client, executor, opts, killer)
     while time.monotonic() - t_wall < opts.wall_timeout and not stop():
         executor.spin_once(timeout_sec=0.01)
-        was_down = killer.down
-        killer.poll(client)
-        killer.check_alive()
-        if killer.down and not was_down and killer.plan.node == "thrust_optimizer":
-            goal_future = result_future = None
-            lost_goal = True
-        if lost_goal:
-            if killer.plan.restart_delay is None:
-                if client.t - killer.t_kill > opts.after_kill:
-                    return None
-                continue
-            if killer.down or client.t_answered <= killer.t_restart:
-                if not killer.down and time.monotonic() - killer.wall_restart > opts.rejoin_timeout:
-                    raise TrialError(f"the restarted thrust_optimizer did not answer within {opts.rejoin_timeout:g} s "
-                                     "of wall time (node logs: logs/ in the bag folder)")
-                continue  # wait until the new optimizer answers
-            lost_goal, next_try = False, client.t
-        if result_future is not None:
-            if result_future.done():
-                return result_future.result().result
-            if client.t - t_goal > opts.sim_timeout:
-                return None
-            continue
-        if goal_future is not None:
-            if not goal_future.done():
-                continue
-            handle = goal_future.result()
-            if handle.accepted:
-                result_future, t_goal = handle.get_result_async(), client.t
-                if not opts.realtime:
-                    _call(client, executor, client.start, procs)  # resume the paused simulator
-                continue
-            if not opts.realtime and killer.t_kill is None:
-                raise TrialError(f"the self_right goal was refused at t = {client.t:.3f} s (robot not at rest?)")
-            goal_future, next_try = None, client.t + 0.05
-        # Lockstep: the simulator pauses at rest_before_goal (graph parameter pause_at) and
-        # the goal goes once the optimizer has answered that sample: the same sample in every run.
-        t_seen = client.t if opts.realtime else client.t_answered
-        ready = t_seen >= opts.rest_before_goal - 1e-6 and (next_try is None or client.t >= next_try)
-        if ready and client.action.server_is_ready():
-            t_first = opts.rest_before_goal if killer.t_restart is None else killer.t_restart
-            if next_try is not None and client.t > t_first + 5.0:
-                raise TrialError("the self_right goal was refused for 5 s of sim time (robot not at rest?)")
-            goal = SelfRight.Goal(controller=opts.controller, max_thrusts=opts.max_thrusts)
-            goal_future = client.action.send_goal_async(goal)
+        verdict = goal.turn()
+        if isinstance(verdict, _Finished):
+            return verdict.result
     return None
 
 
-def _linger(executor, client, duration: float, t_wall: float, wall_timeout: float, killer: _Killer):
+class _Goal:
+    """The self_right goal through one drive: sent, refused and retried, accepted, answered, or lost
+    with a killed thrust_optimizer and sent again once its restart answers.
+
+    Each step of turn() returns None to go on to the next step, or a verdict (_WAIT, _Finished).
+    """
+
+    def __init__(self, client: _Client, executor, opts: TrialOptions, killer: Killer):
+        self.client, self.executor, self.opts, self.killer = client, executor, opts, killer
+        self.goal_future = self.result_future = None
+        self.t_goal = self.next_try = None
+        self.lost = False  # the optimizer holding the goal was killed
+
+    def turn(self):
+        """One turn of the drive loop, after a spin: the kill plan, then the goal's next step."""
+        self._follow_kill_plan()
+        for step in (self._recover_lost_goal, self._await_result, self._await_acceptance):
+            verdict = step()
+            if verdict is not None:
+                return verdict
+        self._send_when_ready()
+        return _WAIT
+
+    def _follow_kill_plan(self):
+        killer = self.killer
+        was_down = killer.down
+        killer.poll(self.client)
+        killer.check_alive()
+        if killer.down and not was_down and killer.plan.node == "thrust_optimizer":
+            self.goal_future = self.result_future = None
+            self.lost = True
+
+    def _recover_lost_goal(self):
+        """Without a restart, end after_kill later; with one, wait until the new optimizer answers."""
+        if not self.lost:
+            return None
+        client, killer, opts = self.client, self.killer, self.opts
+        if killer.plan.restart_delay is None:
+            return _Finished() if client.t - killer.t_kill > opts.after_kill else _WAIT
+        if killer.down or client.t_answered <= killer.t_restart:
+            if not killer.down and time.monotonic() - killer.wall_restart > opts.rejoin_timeout:
+                raise TrialError(f"the restarted thrust_optimizer did not answer within {opts.rejoin_timeout:g} s "
+                                 "of wall time (node logs: logs/ in the bag folder)")
+            return _WAIT
+        self.lost, self.next_try = False, client.t
+        return None
+
+    def _await_result(self):
+        if self.result_future is None:
+            return None
+        if self.result_future.done():
+            return _Finished(self.result_future.result().result)
+        if self.client.t - self.t_goal > self.opts.sim_timeout:
+            return _Finished()
+        return _WAIT
+
+    def _await_acceptance(self):
+        """Accepted: resume the paused simulator. Refused: a fault in lockstep with nothing killed, else sent
+        again 50 ms of sim time later."""
+        if self.goal_future is None:
+            return None
+        if not self.goal_future.done():
+            return _WAIT
+        client, opts = self.client, self.opts
+        handle = self.goal_future.result()
+        if handle.accepted:
+            self.result_future, self.t_goal = handle.get_result_async(), client.t
+            if not opts.realtime:
+                _call(client, self.executor, client.start, self.killer.procs)  # resume the paused simulator
+            return _WAIT
+        if not opts.realtime and self.killer.t_kill is None:
+            raise TrialError(f"the self_right goal was refused at t = {client.t:.3f} s (robot not at rest?)")
+        self.goal_future, self.next_try = None, client.t + 0.05
+        return None
+
+    def _send_when_ready(self):
+        # Lockstep: the simulator pauses at rest_before_goal (graph parameter pause_at) and
+        # the goal goes once the optimizer has answered that sample: the same sample in every run.
+        client, opts, killer = self.client, self.opts, self.killer
+        t_seen = client.t if opts.realtime else client.t_answered
+        ready = t_seen >= opts.rest_before_goal - 1e-6 and (self.next_try is None or client.t >= self.next_try)
+        if ready and client.action.server_is_ready():
+            t_first = opts.rest_before_goal if killer.t_restart is None else killer.t_restart
+            if self.next_try is not None and client.t > t_first + 5.0:
+                raise TrialError("the self_right goal was refused for 5 s of sim time (robot not at rest?)")
+            goal = SelfRight.Goal(controller=opts.controller, max_thrusts=opts.max_thrusts)
+            self.goal_future = client.action.send_goal_async(goal)
+
+
+def _linger(executor, client, duration: float, t_wall: float, wall_timeout: float, killer: Killer):
     t_end = client.t + duration
     while client.t < t_end and time.monotonic() - t_wall < wall_timeout:
         executor.spin_once(timeout_sec=0.01)

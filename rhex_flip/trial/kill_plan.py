@@ -1,0 +1,79 @@
+"""The fail-safe study's kill plan (flip_trial --kill NODE@PHASE[+RESTART_DELAY]) and the Killer that
+carries it out: one controller node SIGKILLed when the flip first reaches PHASE, restarted after a delay.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from rhex_flip.control.flip_machine import Phase
+from rhex_flip.trial.graph import CONTROLLER_NODES
+from rhex_flip.trial.processes import TrialError, check_alive, kill_process, start_process
+
+
+@dataclass
+class KillPlan:
+    """TrialOptions.kill parsed: "NODE@PHASE[+RESTART_DELAY]"."""
+
+    node: str
+    phase: Phase
+    restart_delay: float | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> "KillPlan":
+        node, at, rest = text.partition("@")
+        phase, plus, delay = rest.partition("+")
+        if not at or node not in CONTROLLER_NODES:
+            raise TrialError(f"--kill {text!r}: expected NODE@PHASE[+RESTART_DELAY] with NODE one of "
+                             f"{', '.join(CONTROLLER_NODES)}")
+        try:
+            ph = Phase[phase]
+        except KeyError:
+            raise TrialError(f"--kill {text!r}: phase must be one of {', '.join(p.name for p in Phase)}") from None
+        try:
+            d = float(delay) if plus else None
+        except ValueError:
+            d = math.nan
+        if d is not None and not 0.0 <= d <= 60.0:
+            raise TrialError(f"--kill {text!r}: restart delay must be a number of seconds in [0, 60]")
+        return cls(node, ph, d)
+
+
+class Killer:
+    """Kills and restarts one node process as its KillPlan says (none: never); the others must stay alive.
+
+    Times t_kill and t_restart are the trial client's sim time when it happened.
+    """
+
+    def __init__(self, plan: KillPlan | None, procs: dict, commands: dict, log_dir: Path):
+        self.plan, self.procs, self.commands, self.log_dir = plan, procs, commands, log_dir
+        self.t_kill = self.t_restart = None
+        self.wall_restart = None  # time.monotonic() of the restart
+
+    @property
+    def down(self) -> bool:
+        return self.t_kill is not None and self.t_restart is None
+
+    def check_alive(self):
+        check_alive({n: p for n, p in self.procs.items() if not (self.down and n == self.plan.node)})
+
+    def poll(self, client) -> None:
+        """Kill or restart now if the plan says so; client: its phase and sim time t."""
+        plan = self.plan
+        if plan is None:
+            return
+        if self.t_kill is None and client.phase == plan.phase:
+            kill_process(self.procs[plan.node])
+            self.t_kill = client.t
+        elif self.down and plan.restart_delay is not None and client.t >= self.t_kill + plan.restart_delay:
+            self.procs[plan.node] = start_process(plan.node, self.commands[plan.node], self.log_dir, append=True)
+            self.t_restart, self.wall_restart = client.t, time.monotonic()
+
+    def record(self) -> dict | None:
+        """TrialSummary.kill: what was planned and when it happened."""
+        if self.plan is None:
+            return None
+        return dict(node=self.plan.node, phase=self.plan.phase.name, restart_delay=self.plan.restart_delay,
+                    t_kill=self.t_kill, t_restart=self.t_restart)
