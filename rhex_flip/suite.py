@@ -64,7 +64,7 @@ EXECUTABLES = {
     "flip_trial": "rhex_flip.trial.flip_trial:main",
     "flip_record": "rhex_flip.trial.recorder:main",
     "flip_report": "rhex_flip.trial.report:main",
-    "flip_model_fit": "rhex_flip.trial.model_fit:main",
+    "flip_model_fit": "rhex_flip.trial.model_fit_report:main",
     "flip_sweep": "rhex_flip.trial.sweep:main",
     "model_bench": "rhex_flip.bench.model_bench:main",
     "sim_bench": "rhex_flip.bench.sim_bench:main",
@@ -78,3 +78,10 @@ def node_class(name: str):
     import importlib
     entry = NODES[name]
     return getattr(importlib.import_module(f"rhex_flip.nodes.{entry.module}"), entry.node_class)
+
+
+def message_class(topic: str):
+    """The message class of TOPICS[topic] (imports its package)."""
+    import importlib
+    package, kind, name = TOPICS[topic].split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)

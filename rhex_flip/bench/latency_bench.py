@@ -49,12 +49,13 @@ from rclpy.time import Time
 from sensor_msgs.msg import BatteryState, Imu, JointState
 from std_srvs.srv import Trigger
 
+from rhex_flip import suite
 from rhex_flip.nodes.base import make_executor, spin
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.trial.graph import InProcessGraph, graph_parameters, parameter_files
-from rhex_flip.trial.runner import _node_commands, _start_processes, _stop_processes
+from rhex_flip.trial.processes import node_commands, start_processes, stop_processes
 from rhex_flip_msgs.action import SelfRight
-from rhex_flip_msgs.msg import Attitude, HipTorque, MotorDuty, ToeContact
+from rhex_flip_msgs.msg import MotorDuty
 
 TICK = os.sysconf("SC_CLK_TCK")
 PERIOD_NS = 2_000_000
@@ -181,11 +182,11 @@ def run_separate(duration: float, composed: bool = False) -> Result:
     """Five node processes or, composed, rhex_sim and flip_controller (the four controller nodes in one)."""
     with tempfile.TemporaryDirectory(prefix="rhex_bench_") as tmp:
         doc = graph_parameters(clock_mode="realtime")
-        commands = _node_commands(parameter_files("linoleum", doc, tmp))
+        commands = node_commands(parameter_files("linoleum", doc, tmp))
         if composed:
             sim = commands["rhex_sim"]
             commands = {"rhex_sim": sim, "flip_controller": [str(Path(sim[0]).with_name("flip_controller")), *sim[1:]]}
-        procs = _start_processes(commands, Path(tmp))
+        procs = start_processes(commands, Path(tmp))
         try:
             context = rclpy.Context()
             rclpy.init(context=context)
@@ -203,7 +204,7 @@ def run_separate(duration: float, composed: bool = False) -> Result:
             context.try_shutdown()
             return res
         finally:
-            _stop_processes(procs)
+            stop_processes(procs)
 
 
 def run_single(duration: float) -> Result:
@@ -217,22 +218,16 @@ def run_single(duration: float) -> Result:
 
 
 # The controller nodes' subscriptions and their one per-sample output (rhex/flip_state and imu/data
-# only go to subscribers, none here): name -> (primary (topic, type), other inputs, output).
-FLOOR_NODES = {
-    "attitude_estimator": (("imu/data_raw", Imu), [("joint_states", JointState)], ("rhex/attitude", Attitude)),
-    "toe_stiction_detector": (("rhex/attitude", Attitude), [("joint_states", JointState)],
-                              ("rhex/toe_contact", ToeContact)),
-    "thrust_optimizer": (("rhex/toe_contact", ToeContact),
-                         [("rhex/attitude", Attitude), ("joint_states", JointState), ("battery", BatteryState)],
-                         ("rhex/hip_torque", HipTorque)),
-    "duty_mapper": (("rhex/hip_torque", HipTorque), [("joint_states", JointState), ("battery", BatteryState)],
-                    ("motor/duty", MotorDuty)),
-}
+# only go to subscribers, none here), from the suite's catalogue.
+FLOOR_NODES = suite.CONTROLLER_NODES
 
 
 def floor_node(name: str) -> int:
     """One stand-in controller node (a process of --mode floor): answers its primary input, keeps the others."""
-    (topic, msg_type), others, (out_topic, out_type) = FLOOR_NODES[name]
+    entry = suite.NODES[name]
+    topic, msg_type = entry.inputs[0], suite.message_class(entry.inputs[0])
+    others = [(t, suite.message_class(t)) for t in entry.inputs[1:]]
+    out_topic, out_type = entry.output, suite.message_class(entry.output)
     rclpy.init()
     node = rclpy.create_node(name)
     pub = node.create_publisher(out_type, out_topic, 10)
@@ -257,12 +252,12 @@ def floor_node(name: str) -> int:
 def run_floor(duration: float) -> Result:
     """The five-process graph with nodes that compute nothing (see the module's docstring)."""
     with tempfile.TemporaryDirectory(prefix="rhex_floor_") as tmp:
-        procs = _start_processes({n: [sys.executable, "-m", "rhex_flip.bench.latency_bench", "--floor-node", n]
+        procs = start_processes({n: [sys.executable, "-m", "rhex_flip.bench.latency_bench", "--floor-node", n]
                                   for n in FLOOR_NODES}, Path(tmp))
         try:
             return _measure_floor(duration, procs)
         finally:
-            _stop_processes(procs)
+            stop_processes(procs)
 
 
 def _measure_floor(duration: float, procs: dict) -> Result:
