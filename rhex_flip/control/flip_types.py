@@ -1,0 +1,81 @@
+"""What the state machine and its thrust policies exchange: the phases, a measurement, a thrust command.
+
+Kept apart from the machine (control.flip_machine, which re-exports them) so
+that a policy, a node or a tool can name them without the machine.
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from rhex_flip.model import kinematics as kin
+
+
+class Phase(enum.IntEnum):
+    """Values equal rhex_flip_msgs/FlipState's constants."""
+
+    IDLE = 0
+    START = 1
+    POSE_I = 2
+    POSE_II = 3
+    THRUST_I = 4
+    THRUST_II = 5
+    ASCENT = 6
+    APEX = 7
+    DESCENT = 8
+    COLLISION = 9
+    FALLBACK = 10
+    FLIPPED = 11
+    ABORTED = 12
+
+
+THRUST_PHASES = (Phase.THRUST_I, Phase.THRUST_II, Phase.FALLBACK)
+DONE_PHASES = (Phase.IDLE, Phase.FLIPPED, Phase.ABORTED)
+
+
+@dataclass
+class Measurement:
+    """One control cycle's view of the robot (estimates, not ground truth)."""
+
+    t: float                    # [s]
+    pitch: float                # [rad] alpha
+    pitch_rate: float           # [rad/s]
+    pitch_acceleration: float   # [rad/s^2], filtered
+    hip_angle: np.ndarray       # (6,) [rad] phi, hip order
+    hip_speed: np.ndarray       # (6,) [rad/s]
+    battery_voltage: float      # [V]
+    in_contact: np.ndarray      # (3,) bool, pairs that reach the ground
+    rear_toe_stuck: bool
+    compression: np.ndarray | None = None  # (3,) [m] estimated radial leg compression (nan: not touching)
+
+    def pair_angle(self) -> np.ndarray:
+        """Mean hip angle of each pair (left and right legs move together)."""
+        return kin.pair_angles(self.hip_angle)
+
+    def pair_speed(self) -> np.ndarray:
+        return self.hip_speed.reshape(3, 2).mean(1)
+
+
+@dataclass
+class ThrustCommand:
+    """What a thrust policy returns: pair torques and what the model predicted."""
+
+    pair_torque: np.ndarray               # (3,) [N m]
+    ok: bool = True                       # False: no consistent solution; the machine holds instead
+    status: str = "optimal"
+    contact_model: int = 0                # HipTorque.MODEL_*
+    predicted_pitch_acceleration: float = float("nan")
+    predicted_tail_normal_force: float = float("nan")
+    active_constraints: int = 0           # HipTorque.ACTIVE_* bits
+    solve_time: float = 0.0
+
+
+class ThrustPolicy(Protocol):
+    """Pair torques during a thrust phase, for the legs flagged active."""
+
+    def begin(self, m: Measurement, phase: Phase) -> None: ...
+
+    def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand: ...
