@@ -50,9 +50,13 @@ def test_a_start_up_error_does_not_latch_the_level():
     assert _status(node)[:2] == (DiagnosticStatus.OK, "ok")
     diag.error("non-finite attitude: zero torque", "rejected_nonfinite")
     level, message, values = _status(node)
-    assert level == DiagnosticStatus.WARN and message == "non-finite attitude: zero torque"
-    assert values["rejected_nonfinite"] == "1"
+    assert level == DiagnosticStatus.ERROR and message == "non-finite attitude: zero torque"   # nothing else done
+    diag.tick()
+    diag.error("non-finite attitude: zero torque", "rejected_nonfinite")
+    level, message, values = _status(node)
+    assert level == DiagnosticStatus.WARN                   # errors besides its work
+    assert values["rejected_nonfinite"] == "2"
     level, message, values = _status(node)          # a clean period: OK again, the history kept
     assert (level, message) == (DiagnosticStatus.OK, "ok")
-    assert values["rejected_nonfinite"] == "1" and values["last_error"] == "non-finite attitude: zero torque"
+    assert values["rejected_nonfinite"] == "2" and values["last_error"] == "non-finite attitude: zero torque"
     assert float(values["last_error_age_s"]) >= 0.0

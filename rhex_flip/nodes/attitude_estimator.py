@@ -86,7 +86,7 @@ class AttitudeEstimatorNode(Node):
                             "rejected_out_of_order")
             return
         if self.order.jumped:
-            self.diag.error(f"IMU stamps jumped back to {t} ns: a new timeline from here", "time_jumps")
+            self.diag.error(f"IMU stamps jumped to {t} ns: a new timeline from here", "time_jumps")
             self._last_ns = None
         dt = NOMINAL_DT if self._last_ns is None else (t - self._last_ns) * 1e-9
         if dt > 0.05:

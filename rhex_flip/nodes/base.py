@@ -213,7 +213,8 @@ def declare_sync_timeout(node: Node) -> int:
 class Diagnostics:
     """Publishes one DiagnosticStatus on /diagnostics at 1 Hz: rate, counters, last error.
 
-    The level says how the node did in the period just past: WARN with the
+    The level says how the node did in the period just past: ERROR when it
+    had errors and did nothing else (it drops everything), WARN with the
     period's last error when it had one, OK again once a period passes clean.
     Counters and the last error (with its age) stay in the values.
     """
@@ -255,10 +256,13 @@ class Diagnostics:
 
     def _publish(self):
         now = time.monotonic()
-        rate = self._ticks / max(now - self._t0, 1e-9)
+        ticks = self._ticks
+        rate = ticks / max(now - self._t0, 1e-9)
         self._ticks, self._t0 = 0, now
         st = DiagnosticStatus(name=self._name, hardware_id="rhex15")
-        st.level = DiagnosticStatus.WARN if self._period_error else DiagnosticStatus.OK
+        # ERROR: errors and nothing done (the node drops everything); WARN: errors besides its work
+        st.level = (DiagnosticStatus.OK if not self._period_error else
+                    DiagnosticStatus.ERROR if ticks == 0 else DiagnosticStatus.WARN)
         st.message = self._period_error or "ok"
         self._period_error = ""
         st.values = [KeyValue(key="rate_hz", value=f"{rate:.1f}")]

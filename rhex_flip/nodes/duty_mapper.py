@@ -84,7 +84,7 @@ class DutyMapperNode(Node):
                             f"{self.order.last} ns: refused", "rejected_out_of_order")
         else:
             if self.order.jumped:
-                self.diag.error(f"torque command stamps jumped back to {stamp_ns(cmd.header.stamp)} ns: a new "
+                self.diag.error(f"torque command stamps jumped to {stamp_ns(cmd.header.stamp)} ns: a new "
                                 "timeline from here", "time_jumps")
             if not self.mapper.set_torque(cmd.motor_torque, now):
                 self.diag.error(self.mapper.status.last_error, "rejected_torque")

@@ -96,38 +96,48 @@ class StampedHistory:
 
 
 class StampOrder:
-    """Refuses a sample stamped before the newest accepted one (or, strict, at the same time).
+    """Refuses a sample out of line with the stamps accepted so far, and follows a clock that jumped.
 
     A node whose core integrates or filters over time must not be fed an
     out-of-order or repeated sample: accept() says whether to use it (a
-    repeat of the sample just answered: LastAnswer). But a clock that jumped
-    (one sample stamped in the future, a restarted bag replay, a reset sim)
-    would have every later sample refused for good: resync_after refused
-    samples in a row, each after the one before, are a new timeline, and the
-    last of them is accepted with `jumped` set (the node restarts what
-    depends on the time since the last sample).
+    repeat of the sample just answered: LastAnswer). In line is after the
+    newest accepted stamp (or, not strict, at it) and at most max_gap later.
+    A sample out of line is refused; but confirm of them in a row, each in
+    line with the one before, are a new timeline (a sim reset, a restarted
+    /clock or bag replay, a sensor that paused): the last of them is accepted
+    with `jumped` set, and the node restarts what depends on the time since
+    the last sample. So one stray stamp, in the past or far in the future,
+    costs that sample alone.
     """
 
-    def __init__(self, strict: bool = True, resync_after: int = 25):
+    def __init__(self, strict: bool = True, confirm: int = 5, max_gap_ns: int = 1_000_000_000):
         self.strict = strict
-        self.resync_after = resync_after   # [samples] 25: 50 ms at 500 Hz
+        self.confirm = confirm          # [samples] 5: 10 ms at 500 Hz
+        self.max_gap_ns = max_gap_ns    # [ns] a forward step longer than this is out of line
         self.last: int | None = None
-        self.jumped = False                # the last accept() started a new timeline
+        self.jumped = False             # the last accept() started a new timeline
         self.jumps = 0
-        self._run = 0                      # refused samples in a row, in order among themselves
+        self.refusing = 0               # samples refused in a row (the node drops everything meanwhile)
+        self._run = 0                   # out-of-line samples in a row, in line among themselves
         self._run_last: int | None = None
+
+    def _in_line(self, stamp_ns: int, last: int | None) -> bool:
+        if last is None:
+            return True
+        after = stamp_ns > last if self.strict else stamp_ns >= last
+        return after and stamp_ns - last <= self.max_gap_ns
 
     def accept(self, stamp_ns: int) -> bool:
         self.jumped = False
-        if self.last is not None and (stamp_ns <= self.last if self.strict else stamp_ns < self.last):
-            in_order = self._run_last is not None and stamp_ns > self._run_last
-            self._run = self._run + 1 if in_order else 1
+        if not self._in_line(stamp_ns, self.last):
+            self._run = self._run + 1 if self._run and self._in_line(stamp_ns, self._run_last) else 1
             self._run_last = stamp_ns
-            if self._run < self.resync_after:
+            if self._run < self.confirm:
+                self.refusing += 1
                 return False
             self.jumped = True
             self.jumps += 1
-        self._run, self._run_last = 0, None
+        self._run, self._run_last, self.refusing = 0, None, 0
         self.last = stamp_ns
         return True
 

@@ -163,7 +163,7 @@ class ThrustOptimizerNode(Node):
             self.diag.error(f"sample stamped {stamp_ns(stamp)} ns not after the last: dropped", "rejected_out_of_order")
             return
         if self.order.jumped:   # a running flip aborts on the time step (FlipMachine: stale); rest is timed anew
-            self.diag.error(f"sample stamps jumped back to {stamp_ns(stamp)} ns: a new timeline from here",
+            self.diag.error(f"sample stamps jumped to {stamp_ns(stamp)} ns: a new timeline from here",
                             "time_jumps")
             self.gate = StartGate(self.robot, self.gate_cfg)
         m = self.measurement(msgs)

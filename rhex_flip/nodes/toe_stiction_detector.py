@@ -62,7 +62,7 @@ class ToeStictionDetectorNode(Node):
             self.diag.error(f"attitude stamp {stamp} ns not after the last: dropped", "rejected_out_of_order")
             return
         if self.order.jumped:
-            self.diag.error(f"attitude stamps jumped back to {stamp} ns: a new timeline from here", "time_jumps")
+            self.diag.error(f"attitude stamps jumped to {stamp} ns: a new timeline from here", "time_jumps")
             self._last_ns = None
         dt = NOMINAL_DT if self._last_ns is None else min(max((stamp - self._last_ns) * 1e-9, 1e-4), 0.05)
         self._last_ns = stamp
