@@ -145,6 +145,18 @@ def test_imu_drops_are_seeded_and_the_simulator_does_not_wait_for_them(tmp_path)
     assert runs[0] == runs[1]  # same seed: the same samples dropped, the same trial
 
 
+def test_an_imu_drop_at_the_goal_sample_does_not_hang_the_lockstep_trial(tmp_path):
+    """Seed 613 drops the IMU message of the t = 1.0 s sample, where the simulator paused for the goal: the
+    pause moves to the next answered sample (it stopped there for 300 s, then the sweep gave up)."""
+    import time
+    t0 = time.monotonic()
+    s = run_trial(TrialOptions(single_process=True, bag=str(tmp_path / "drop613"), after_flip=0.3, seed=613,
+                               overrides={"rhex_sim": {"fault.imu_drop_rate": 0.1}}))
+    imu = _by_stamp(tmp_path / "drop613", "/imu/data_raw")
+    assert 10**9 not in imu                 # the pause sample's IMU message was dropped
+    assert s.success and time.monotonic() - t0 < TrialOptions().wall_timeout
+
+
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "measured (flip_sweep --seeds 20, carpet+battery_21V): 0/20 flip; mean apex 0.77 rad (13.4 J) on the "
     "first thrust, 0.72-0.79 rad on the next (2-4 thrusts): the pumping does not raise it. With the tail held "

@@ -1,9 +1,11 @@
 """Flip trials end to end: the five nodes (in this process, or as the installed
 executables), lockstep on sim time, recorded to a bag that two readers open."""
 import json
+import math
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -159,3 +161,30 @@ def test_sigint_mid_trial_leaves_a_bag_with_every_message_up_to_the_stop(tmp_pat
     gaps = np.diff(stamps)
     assert gaps.max() <= 2_000_000 + 1000, gaps.max()
     assert abs(duty.count - imu.count) <= 2
+
+
+def test_a_stalled_lockstep_graph_names_the_node_it_waits_for():
+    from types import SimpleNamespace
+    from rhex_flip.trial.runner import waited_on
+    assert "rhex_sim" in waited_on(SimpleNamespace(t=-math.inf, attitude={}, t_answered=-math.inf))
+    at = SimpleNamespace(t=1.0, attitude={998_000_000: 0.0}, t_answered=0.998)
+    assert waited_on(at).startswith("attitude_estimator")
+    at.attitude[10**9] = 0.0
+    assert waited_on(at).startswith("toe_stiction_detector or thrust_optimizer")
+    at.t_answered = 1.0
+    assert waited_on(at).startswith("duty_mapper or rhex_sim")
+
+
+def test_node_processes_end_with_a_trial_that_crashed(tmp_path):
+    """A trial process that dies without its clean-up (a crash, SIGKILL) leaves no node running."""
+    code = ("import os, sys; from pathlib import Path; from rhex_flip.trial.processes import start_process; "
+            f"p = start_process('duty_mapper', [sys.argv[1]], Path({str(tmp_path)!r})); print(p.pid, flush=True); "
+            "import time; time.sleep(3); os._exit(1)")
+    exe = str(Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "duty_mapper")
+    out = subprocess.run([sys.executable, "-c", code, exe], capture_output=True, text=True, timeout=60)
+    pid = int(out.stdout.split()[0])
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and Path(f"/proc/{pid}").exists() and \
+            Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
+        time.sleep(0.1)
+    assert not Path(f"/proc/{pid}").exists() or Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"

@@ -3,6 +3,7 @@ own session with its console in a log file, so a trial or a bench can start, kil
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -28,7 +29,16 @@ def start_process(name: str, command: list[str], log_dir: Path, append: bool = F
     """Start one node; its console goes to log_dir/NAME.log (appended to on a restart)."""
     log = open(log_dir / f"{name}.log", "a" if append else "w")
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ),
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_end_with_parent)
+
+
+def _end_with_parent() -> None:
+    """In the child: SIGTERM when the trial's process dies (Linux prctl PR_SET_PDEATHSIG), so that a trial
+    that crashes leaves no node processes behind."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # 1: PR_SET_PDEATHSIG
+    except OSError:   # not Linux: the trial's own clean-up only
+        pass
 
 
 def start_processes(commands: dict[str, list[str]], log_dir: Path) -> dict[str, subprocess.Popen]:

@@ -61,6 +61,8 @@ class TrialOptions:
     kill: str | None = None
     after_kill: float = 1.0              # [s] sim time recorded after a kill without restart
     rejoin_timeout: float = 60.0         # [s] of wall time for a restarted thrust_optimizer to answer
+    stall_timeout: float = 10.0          # [s] of wall time without sim time advancing (lockstep) ends the trial:
+    #   the simulator steps on after its 2 s answer timeout, so only a stuck graph stays this long
 
 
 @dataclass
@@ -296,12 +298,30 @@ class _Finished:
 def _drive(client: _Client, executor, opts: TrialOptions, killer: Killer, t_wall: float, stop):
     """Spin until the action result, a timeout or stop(); returns the result or None."""
     goal = _Goal(client, executor, opts, killer)
+    t_seen, wall_seen = client.t, time.monotonic()
     while time.monotonic() - t_wall < opts.wall_timeout and not stop():
         executor.spin_once(timeout_sec=0.01)
         verdict = goal.turn()
         if isinstance(verdict, _Finished):
             return verdict.result
+        if client.t != t_seen:
+            t_seen, wall_seen = client.t, time.monotonic()
+        elif not opts.realtime and time.monotonic() - wall_seen > opts.stall_timeout:
+            raise TrialError(f"sim time stopped at t = {client.t:.3f} s for {opts.stall_timeout:g} s of wall "
+                             f"time: waiting for {waited_on(client)} (node logs: logs/ in the bag folder)")
     return None
+
+
+def waited_on(client) -> str:
+    """Which part of the chain has not answered the newest sample (the ground truth's)."""
+    t = client.t
+    if not math.isfinite(t):
+        return "rhex_sim (no sample yet)"
+    if not client.attitude or max(client.attitude) * 1e-9 < t - 1e-9:
+        return "attitude_estimator (no rhex/attitude for the newest sample)"
+    if client.t_answered < t - 1e-9:
+        return "toe_stiction_detector or thrust_optimizer (no rhex/hip_torque for the newest sample)"
+    return "duty_mapper or rhex_sim (the newest sample was answered up to rhex/hip_torque)"
 
 
 class _Goal:
