@@ -73,6 +73,11 @@ def test_duty_mapper_refuses_to_start_with_out_of_range_parameter():
 @pytest.mark.parametrize("name, args, topic, msg_type, sig", [
     ("rhex_sim", ("-p", "clock_mode:=realtime"), "joint_states", JointState, signal.SIGINT),
     ("rhex_sim", ("-p", "clock_mode:=realtime"), "joint_states", JointState, signal.SIGTERM),
+    ("rhex_sim", ("-p", "clock_mode:=lockstep"), "/diagnostics", DiagnosticArray, signal.SIGINT),
+    ("attitude_estimator", (), "/diagnostics", DiagnosticArray, signal.SIGINT),
+    ("toe_stiction_detector", (), "/diagnostics", DiagnosticArray, signal.SIGTERM),
+    ("thrust_optimizer", (), "/diagnostics", DiagnosticArray, signal.SIGINT),
+    ("duty_mapper", (), "/diagnostics", DiagnosticArray, signal.SIGTERM),
     ("flip_controller", (), "/diagnostics", DiagnosticArray, signal.SIGINT),
 ])
 def test_a_stop_signal_ends_a_busy_executable_cleanly(name, args, topic, msg_type, sig):
