@@ -4,6 +4,7 @@ Each declared parameter is applied live (its description says when) or refused w
 out of its spec, read-only (takes effect at restart), or "a flip is running".
 """
 import pytest
+import rclpy
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 
@@ -12,7 +13,11 @@ from rhex_flip.nodes.duty_mapper import DutyMapperNode
 from rhex_flip.nodes.rhex_sim import RhexSimNode
 from rhex_flip.nodes.thrust_optimizer import ThrustOptimizerNode
 from rhex_flip.nodes.toe_stiction_detector import ToeStictionDetectorNode
+from rclpy.executors import SingleThreadedExecutor
+
 from node_harness import Harness
+from ros_helpers import RosContext, spin_until
+from test_node_process import start_executable
 
 
 def _value(v) -> ParameterValue:
@@ -26,18 +31,21 @@ def _value(v) -> ParameterValue:
 
 
 class ParamClient:
-    """The services `ros2 param set/get/describe` call, from the harness's tester node."""
+    """The services `ros2 param set/get/describe` call: from the harness's tester node, or from a node of
+    the test's own for a node running as its own process (name)."""
 
-    def __init__(self, h: Harness):
-        self.h, name = h, h.node.get_name()
-        self.clients = {srv: h.tester.create_client(t, f"/{name}/{srv}") for srv, t in
+    def __init__(self, h: Harness | None = None, name: str | None = None, tester=None, executor=None):
+        self.tester = h.tester if h else tester
+        self.spin_until = h.spin_until if h else (lambda pred, timeout: spin_until(executor, pred, timeout))
+        name = h.node.get_name() if h else name
+        self.clients = {srv: self.tester.create_client(t, f"/{name}/{srv}") for srv, t in
                         (("set_parameters", SetParameters), ("get_parameters", GetParameters),
                          ("describe_parameters", DescribeParameters))}
-        assert h.spin_until(lambda: all(c.service_is_ready() for c in self.clients.values()), 10.0)
+        assert self.spin_until(lambda: all(c.service_is_ready() for c in self.clients.values()), 30.0)
 
     def _call(self, srv, request):
         future = self.clients[srv].call_async(request)
-        assert self.h.spin_until(future.done, 10.0), srv
+        assert self.spin_until(future.done, 10.0), srv
         return future.result()
 
     def set(self, name, value):
@@ -105,3 +113,25 @@ def test_simulator_settings_are_read_only_and_say_they_take_effect_at_restart(na
         assert not res.successful and "read-only" in res.reason and p.get(name) == before
         d = p.describe(name)
         assert d.read_only and ("takes effect at restart" in d.description or name.startswith("robot."))
+
+
+def test_the_installed_optimizer_process_answers_ros2_param_set():
+    """As `ros2 run rhex_flip thrust_optimizer` + `ros2 param set`: a live, a bad and a read-only change."""
+    proc = start_executable("thrust_optimizer")
+    try:
+        with RosContext() as ctx:
+            node = rclpy.create_node("param_tester", context=ctx)
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            p = ParamClient(name="thrust_optimizer", tester=node, executor=ex)
+            assert p.set("lp_method", "osqp").successful and p.get("lp_method") == "osqp"
+            res = p.set("lp_method", "foo")
+            assert not res.successful and "lp_method" in res.reason and p.get("lp_method") == "osqp"
+            res = p.set("robot.m", 8.0)
+            assert not res.successful and "read-only" in res.reason
+            assert "next goal" in p.describe("tail_force_margin").description
+            node.destroy_node()
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=20)
+    assert proc.returncode == 0
