@@ -339,3 +339,31 @@ def test_every_node_rejects_an_out_of_range_run_time_parameter_and_keeps_the_old
         res = h.node.set_parameters([Parameter(name, value=bad)])[0]
         assert not res.successful
         assert h.node.get_parameter(name).value == before
+
+
+def test_a_late_sample_mid_flip_gives_zero_torque_and_the_flip_goes_on_until_the_stale_timeout():
+    from rhex_flip.nodes.clock_utils import stamp_ns
+    from rhex_flip.nodes.thrust_optimizer import _PendingGoal
+    with Harness(ThrustOptimizerNode) as h:
+        node = h.node
+        t0 = now_s(node)
+        node.battery.put(stamp_ns(stamp(t0 - 0.01)), 23.5)
+
+        def sample(k, age=0.0):
+            ts = t0 + 0.002 * k
+            contact = ToeContact(in_contact=[True] * 3, compression=[0.0] * 3)
+            contact.header.stamp = stamp(ts)
+            node.on_sample({"contact": contact, "att": attitude(ts - age), "joints": joints(ts - age)}, True)
+
+        sample(0)
+        node.machine.start(t0)
+        node.goal = _PendingGoal()
+        for k in range(1, 5):
+            sample(k)
+        sample(5, age=1.0)                              # one sample whose inputs are a second old
+        assert not node.machine.done
+        for k in range(6, 10):
+            sample(k)
+        for k in range(10, 40):                         # stale for 60 ms: longer than FlipConfig.stale_timeout
+            sample(k, age=1.0)
+        assert node.machine.phase == Phase.ABORTED and "stale" in node.machine.result().message

@@ -188,3 +188,22 @@ def test_node_processes_end_with_a_trial_that_crashed(tmp_path):
             Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
         time.sleep(0.1)
     assert not Path(f"/proc/{pid}").exists() or Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+
+
+def test_a_real_time_trial_counts_its_time_from_its_first_sample_on_the_wall_clock():
+    """Real-time stamps are wall-clock: the goal waits 1 s from the first sample (it went at once, and was
+    refused as 'no sensor data yet'), and the recorder logs on the wall clock (the bags had log times of 0)."""
+    from rhex_flip.trial.runner import _Client
+    from rhex_flip_msgs.msg import BodyState
+    with RosContext() as ctx:
+        client = _Client(ctx, None, realtime=True)
+        assert client.get_parameter("use_sim_time").value is False
+        wall_ns = time.time_ns()
+        for dt in (0.0, 0.5):
+            m = BodyState(toe_contact=[False] * 3, toe_stuck=[False] * 3)
+            ns = wall_ns + int(dt * 1e9)
+            m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            client.on_truth(m)
+            assert client.t == pytest.approx(dt, abs=1e-9)
+        assert client.get_clock().now().nanoseconds >= wall_ns - 10**9
+        client.destroy_node()

@@ -95,9 +95,13 @@ class TrialSummary:
 class _Client(Node):
     """Sends the goal, follows feedback, keeps the numbers the summary needs."""
 
-    def __init__(self, context, progress):
-        super().__init__("flip_trial", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    def __init__(self, context, progress, realtime: bool = False):
+        # lockstep: sim time (/clock); real time: the wall clock the simulator stamps with (the bag's log times)
+        super().__init__("flip_trial", context=context,
+                         parameter_overrides=[Parameter("use_sim_time", value=not realtime)])
         self.progress = progress
+        self.realtime = realtime
+        self.t0_ns = None if realtime else 0   # stamp of the trial's time 0: real-time stamps are wall-clock
         self.action = ActionClient(self, SelfRight, "self_right")
         self.start = self.create_client(Trigger, "rhex_sim/start")
         self.follower = self.create_publisher(Header, "rhex_sim/follower", 10)
@@ -114,11 +118,17 @@ class _Client(Node):
         self.t_answered = -math.inf  # stamp of the newest sample the optimizer has answered
         self.create_subscription(HipTorque, "rhex/hip_torque", self.on_torque, 100)
 
+    def trial_time(self, ns: int) -> float:
+        """[s] since the trial's first sample (lockstep: the sim time)."""
+        if self.t0_ns is None:
+            self.t0_ns = ns
+        return (ns - self.t0_ns) * 1e-9
+
     def on_truth(self, m: BodyState):
         ns = stamp_ns(m.header.stamp)
         if len(self.truth) % 5 == 0:  # pace the lockstep simulator to what this process has recorded
             self.follower.publish(m.header)
-        self.t = ns * 1e-9
+        self.t = self.trial_time(ns)
         self.truth[ns] = (m.pitch, m.position.z, bool(m.toe_contact[1]), bool(m.toe_stuck[0]), m.energy)
         self.peak_energy = max(self.peak_energy, m.energy)
 
@@ -127,7 +137,7 @@ class _Client(Node):
 
     def on_torque(self, m: HipTorque):
         ns = stamp_ns(m.header.stamp)
-        self.t_answered = ns * 1e-9
+        self.t_answered = self.trial_time(ns)
         self.models[ns] = m.contact_model
 
     def on_state(self, m: FlipState):
@@ -214,7 +224,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             context = rclpy.Context()
             rclpy.init(context=context)
             executor = make_executor(context)
-        client = _Client(context, progress)
+        client = _Client(context, progress, opts.realtime)
         executor.add_node(client)
         with BagRecorder(client, bag) as recorder:
             _start_when_connected(client, executor, recorder, procs, t_wall, opts.wall_timeout)
@@ -317,7 +327,7 @@ def waited_on(client) -> str:
     t = client.t
     if not math.isfinite(t):
         return "rhex_sim (no sample yet)"
-    if not client.attitude or max(client.attitude) * 1e-9 < t - 1e-9:
+    if not client.attitude or (max(client.attitude) - (getattr(client, "t0_ns", 0) or 0)) * 1e-9 < t - 1e-9:
         return "attitude_estimator (no rhex/attitude for the newest sample)"
     if client.t_answered < t - 1e-9:
         return "toe_stiction_detector or thrust_optimizer (no rhex/hip_torque for the newest sample)"
