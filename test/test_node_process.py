@@ -1,9 +1,11 @@
 """An installed executable runs as its own process and talks to the test over DDS."""
+import contextlib
 import os
 import signal
 import subprocess
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -23,6 +25,28 @@ def start_executable(name, *ros_args):
     exe = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / name
     return subprocess.Popen([str(exe), "--ros-args", *ros_args], env=dict(os.environ),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@contextlib.contextmanager
+def beside(executable, *ros_args, stop=signal.SIGTERM):
+    """An installed executable as its own process, and a node of the test's own beside it: yields a
+    namespace with node and ex (its executor). After the block the process gets `stop` and must exit 0;
+    its console output is then side.out."""
+    proc = start_executable(executable, *ros_args)
+    side = SimpleNamespace(proc=proc, out="")
+    try:
+        with RosContext() as ctx:
+            side.node = rclpy.create_node("tester", context=ctx)
+            side.ex = SingleThreadedExecutor(context=ctx)
+            side.ex.add_node(side.node)
+            yield side
+            proc.send_signal(stop)
+            side.out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, side.out[-2000:]
 
 
 def test_duty_mapper_process_answers_a_torque_command_with_eq17_duty():
@@ -82,21 +106,11 @@ def test_duty_mapper_refuses_to_start_with_out_of_range_parameter():
 ])
 def test_a_stop_signal_ends_a_busy_executable_cleanly(name, args, topic, msg_type, sig):
     """Ctrl-C (or SIGTERM) while it works: exit 0, no traceback, no callback on a shut-down context."""
-    proc = start_executable(name, *args)
-    try:
-        with RosContext() as ctx:
-            node = rclpy.create_node("tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            got = []
-            node.create_subscription(msg_type, topic, got.append, 10)
-            assert spin_until(ex, lambda: len(got) >= 3, 30.0), f"{name} published nothing on {topic}"
-            proc.send_signal(sig)
-            out, _ = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0, out[-2000:]
+    with beside(name, *args, stop=sig) as side:
+        got = []
+        side.node.create_subscription(msg_type, topic, got.append, 10)
+        assert spin_until(side.ex, lambda: len(got) >= 3, 30.0), f"{name} published nothing on {topic}"
+    out = side.out
     assert "Traceback" not in out and "Exception in" not in out and "context is invalid" not in out, out[-2000:]
 
 

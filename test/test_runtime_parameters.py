@@ -4,7 +4,6 @@ Each declared parameter is applied live (its description says when) or refused w
 out of its spec, read-only (takes effect at restart), or "a flip is running".
 """
 import pytest
-import rclpy
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 
@@ -13,11 +12,9 @@ from rhex_flip.nodes.duty_mapper import DutyMapperNode
 from rhex_flip.nodes.rhex_sim import RhexSimNode
 from rhex_flip.nodes.thrust_optimizer import ThrustOptimizerNode
 from rhex_flip.nodes.toe_stiction_detector import ToeStictionDetectorNode
-from rclpy.executors import SingleThreadedExecutor
-
 from node_harness import Harness
-from ros_helpers import RosContext, spin_until
-from test_node_process import start_executable
+from ros_helpers import spin_until
+from test_node_process import beside
 
 
 def _value(v) -> ParameterValue:
@@ -117,21 +114,11 @@ def test_simulator_settings_are_read_only_and_say_they_take_effect_at_restart(na
 
 def test_the_installed_optimizer_process_answers_ros2_param_set():
     """As `ros2 run rhex_flip thrust_optimizer` + `ros2 param set`: a live, a bad and a read-only change."""
-    proc = start_executable("thrust_optimizer")
-    try:
-        with RosContext() as ctx:
-            node = rclpy.create_node("param_tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            p = ParamClient(name="thrust_optimizer", tester=node, executor=ex)
-            assert p.set("lp_method", "osqp").successful and p.get("lp_method") == "osqp"
-            res = p.set("lp_method", "foo")
-            assert not res.successful and "lp_method" in res.reason and p.get("lp_method") == "osqp"
-            res = p.set("robot.m", 8.0)
-            assert not res.successful and "read-only" in res.reason
-            assert "next goal" in p.describe("tail_force_margin").description
-            node.destroy_node()
-    finally:
-        proc.terminate()
-        proc.communicate(timeout=20)
-    assert proc.returncode == 0
+    with beside("thrust_optimizer") as side:
+        p = ParamClient(name="thrust_optimizer", tester=side.node, executor=side.ex)
+        assert p.set("lp_method", "osqp").successful and p.get("lp_method") == "osqp"
+        res = p.set("lp_method", "foo")
+        assert not res.successful and "lp_method" in res.reason and p.get("lp_method") == "osqp"
+        res = p.set("robot.m", 8.0)
+        assert not res.successful and "read-only" in res.reason
+        assert "next goal" in p.describe("tail_force_margin").description

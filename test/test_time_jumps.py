@@ -56,3 +56,36 @@ def test_attitude_estimator_skips_a_future_stamp_and_follows_a_restarted_clock()
         assert 0.002 * confirm <= 0.1
         c = h.counters()
         assert count(c, "time_jumps") == 1 and count(c, "rejected_out_of_order") == 1 + confirm - 1
+
+
+def test_the_installed_estimator_skips_a_future_stamp_and_its_diagnostics_return_to_ok():
+    """Judged from outside: the attitude_estimator process, fed through DDS, watched on /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from ros_helpers import spin_until
+    from test_node_process import beside
+    with beside("attitude_estimator") as side:
+        node, ex = side.node, side.ex
+        out, levels = [], []
+        node.create_subscription(Attitude, "rhex/attitude", out.append, 100)
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: levels.extend(
+            (s.level, s.message) for s in m.status if s.name.startswith("attitude_estimator")), 10)
+        p_js = node.create_publisher(JointState, "joint_states", 10)
+        p_imu = node.create_publisher(Imu, "imu/data_raw", 10)
+        assert spin_until(ex, lambda: p_js.get_subscription_count() and p_imu.get_subscription_count(), 30.0)
+        t = node.get_clock().now().nanoseconds * 1e-9
+
+        def feed(ts):
+            p_js.publish(joints(ts))
+            p_imu.publish(imu(ts))
+            spin_until(ex, lambda: False, 0.004)
+
+        for k in range(10):
+            feed(t + 0.002 * k)
+        feed(t + 1000.0)                                           # one stamp 1000 s ahead
+        n = len(out)
+        for k in range(10, 40):
+            feed(t + 0.002 * k)
+        assert spin_until(ex, lambda: len(out) >= n + 25, 5.0), len(out) - n
+        k_warn = len(levels)
+        assert spin_until(ex, lambda: any(lv != DiagnosticStatus.OK for lv, _ in levels[:k_warn + 2]), 5.0)
+        assert spin_until(ex, lambda: levels and levels[-1][0] == DiagnosticStatus.OK, 5.0), levels[-3:]
