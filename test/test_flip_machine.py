@@ -298,3 +298,12 @@ def test_a_flipped_machine_never_thrusts_a_robot_back_below_the_tip_over():
         out = fm.step(meas(0.004 + 0.002 * k, pitch=0.0))
         assert out.thrust is None and fm.phase == Phase.FLIPPED
     assert len(pol.phases) == pushes
+
+
+def test_missed_cycles_abort_only_after_the_stale_timeout():
+    fm = started()
+    fm.step(meas(0.0, phi=np.zeros(6)))
+    fm.missed(0.002 + FlipConfig().stale_timeout - 0.004)   # a hiccup: rode out
+    assert not fm.done
+    fm.missed(0.0 + FlipConfig().stale_timeout + 0.002)
+    assert fm.phase == Phase.ABORTED and "stale" in fm.result().message

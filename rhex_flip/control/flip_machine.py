@@ -159,6 +159,13 @@ class FlipMachine:
             self.a.message = why
             self._enter(Phase.ABORTED, t)
 
+    def missed(self, t: float, why: str = "inputs stale or invalid") -> None:
+        """A cycle at time t without a usable measurement: the attempt rides it out (its torque is zero) and
+        is aborted once none has come for stale_timeout."""
+        last = self.a.t_last if self.a.t_last is not None else self.a.t_start
+        if self.phase not in DONE_PHASES and t - last > self.cfg.stale_timeout:
+            self.cancel(t, f"{why} for over {self.cfg.stale_timeout} s")
+
     @property
     def done(self) -> bool:
         return self.phase in DONE_PHASES

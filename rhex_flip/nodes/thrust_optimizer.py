@@ -168,12 +168,8 @@ class ThrustOptimizerNode(Node):
             self.gate = StartGate(self.robot, self.gate_cfg)
         m = self.measurement(msgs)
         if m is None:
-            # Zero torque for this sample; the attempt goes on through a hiccup and is aborted only when no
-            # usable measurement came for the machine's stale_timeout (a late sample, a scheduling delay).
-            last_t = self.last.t if self.last is not None else -math.inf
-            if self.goal is not None and not self.machine.done and \
-                    stamp_ns(stamp) * 1e-9 - last_t > self.flip_cfg.stale_timeout:
-                self.machine.cancel(self.now(), f"inputs stale or invalid for over {self.flip_cfg.stale_timeout} s")
+            if self.goal is not None:   # zero torque now; the machine aborts after stale_timeout of these
+                self.machine.missed(stamp_ns(stamp) * 1e-9)
             self.publish_safe(stamp)
             self.finish_if_done()
             return
