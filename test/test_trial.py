@@ -183,7 +183,7 @@ def test_node_processes_end_with_a_trial_that_crashed(tmp_path):
     exe = str(Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "duty_mapper")
     out = subprocess.run([sys.executable, "-c", code, exe], capture_output=True, text=True, timeout=60)
     pid = int(out.stdout.split()[0])
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 30.0   # its clean stop on SIGTERM, on a loaded machine (10 s failed once in CI)
     while time.monotonic() < deadline and Path(f"/proc/{pid}").exists() and \
             Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
         time.sleep(0.1)
