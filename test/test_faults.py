@@ -145,12 +145,13 @@ def test_imu_drops_are_seeded_and_the_simulator_does_not_wait_for_them(tmp_path)
     assert runs[0] == runs[1]  # same seed: the same samples dropped, the same trial
 
 
-def test_an_imu_drop_at_the_goal_sample_does_not_hang_the_lockstep_trial(tmp_path):
+@pytest.mark.parametrize("single_process", [True, False], ids=["one_process", "installed_processes"])
+def test_an_imu_drop_at_the_goal_sample_does_not_hang_the_lockstep_trial(tmp_path, single_process):
     """Seed 613 drops the IMU message of the t = 1.0 s sample, where the simulator paused for the goal: the
     pause moves to the next answered sample (it stopped there for 300 s, then the sweep gave up)."""
     import time
     t0 = time.monotonic()
-    s = run_trial(TrialOptions(single_process=True, bag=str(tmp_path / "drop613"), after_flip=0.3, seed=613,
+    s = run_trial(TrialOptions(single_process=single_process, bag=str(tmp_path / "drop613"), after_flip=0.3, seed=613,
                                overrides={"rhex_sim": {"fault.imu_drop_rate": 0.1}}))
     imu = _by_stamp(tmp_path / "drop613", "/imu/data_raw")
     assert 10**9 not in imu                 # the pause sample's IMU message was dropped

@@ -65,27 +65,30 @@ def test_the_installed_estimator_skips_a_future_stamp_and_its_diagnostics_return
     from test_node_process import beside
     with beside("attitude_estimator") as side:
         node, ex = side.node, side.ex
-        out, levels = [], []
-        node.create_subscription(Attitude, "rhex/attitude", out.append, 100)
+        levels = []
         node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: levels.extend(
             (s.level, s.message) for s in m.status if s.name.startswith("attitude_estimator")), 10)
         p_js = node.create_publisher(JointState, "joint_states", 10)
         p_imu = node.create_publisher(Imu, "imu/data_raw", 10)
-        assert spin_until(ex, lambda: p_js.get_subscription_count() and p_imu.get_subscription_count(), 30.0)
+        answered = set()
+        node.create_subscription(Attitude, "rhex/attitude",
+                                 lambda m: answered.add(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 100)
+        assert spin_until(ex, lambda: p_js.get_subscription_count() and p_imu.get_subscription_count()
+                          and node.count_publishers("rhex/attitude"), 30.0)
         t = node.get_clock().now().nanoseconds * 1e-9
 
-        def feed(ts):
+        def feed(ts, answer_expected=True):
+            """One sample; wait for its answer (best-effort delivery: never more than one sample in flight)."""
             p_js.publish(joints(ts))
             p_imu.publish(imu(ts))
-            spin_until(ex, lambda: False, 0.004)
+            ns = int(round(ts * 1e9))
+            return spin_until(ex, lambda: ns in answered, 5.0 if answer_expected else 0.05)
 
-        for k in range(10):
-            feed(t + 0.002 * k)
-        feed(t + 1000.0)                                           # one stamp 1000 s ahead
-        n = len(out)
-        for k in range(10, 40):
-            feed(t + 0.002 * k)
-        assert spin_until(ex, lambda: len(out) >= n + 25, 5.0), len(out) - n
+        before = [feed(t + 0.002 * k) for k in range(10)]
+        stray = feed(t + 1000.0, answer_expected=False)            # one stamp 1000 s ahead
+        after = [feed(t + 0.002 * k) for k in range(10, 40)]
+        # the first sample may go unanswered (it starts the integration; a best-effort reader may match late)
+        assert all(before[1:]) and not stray and all(after), (before, stray, after)   # answered again at once
         k_warn = len(levels)
         assert spin_until(ex, lambda: any(lv != DiagnosticStatus.OK for lv, _ in levels[:k_warn + 2]), 5.0)
         assert spin_until(ex, lambda: levels and levels[-1][0] == DiagnosticStatus.OK, 5.0), levels[-3:]

@@ -1,5 +1,6 @@
 """Flip trials end to end: the five nodes (in this process, or as the installed
 executables), lockstep on sim time, recorded to a bag that two readers open."""
+import contextlib
 import json
 import math
 import os
@@ -23,6 +24,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import load_robot
 from rhex_flip.trial.bag_io import load_trial
+from rhex_flip.trial.processes import TrialError
 from rhex_flip.trial.runner import TrialOptions, run_trial
 from ros_helpers import RosContext
 
@@ -173,6 +175,30 @@ def test_a_stalled_lockstep_graph_names_the_node_it_waits_for():
     assert waited_on(at).startswith("toe_stiction_detector or thrust_optimizer")
     at.t_answered = 1.0
     assert waited_on(at).startswith("duty_mapper or rhex_sim")
+
+
+def test_a_trial_whose_simulator_stops_ends_within_the_stall_timeout_and_names_it(tmp_path):
+    """rhex_sim frozen (SIGSTOP) mid-thrust: sim time stops; the trial ends stall_timeout later, not at the
+    300 s wall timeout, and names the end of the chain it waits on."""
+    stopped = []
+
+    def freeze_the_simulator(phase, *_):
+        if phase == "THRUST_I" and not stopped:
+            pids = subprocess.run(["pgrep", "-P", str(os.getpid()), "-f", "lib/rhex_flip/rhex_sim"],
+                                  capture_output=True, text=True).stdout.split()
+            assert len(pids) == 1, pids
+            stopped.append(int(pids[0]))
+            os.kill(stopped[0], signal.SIGSTOP)
+
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(TrialError, match="sim time stopped .* waiting for duty_mapper or rhex_sim"):
+            run_trial(TrialOptions(bag=str(tmp_path / "stall"), stall_timeout=3.0), progress=freeze_the_simulator)
+    finally:
+        for pid in stopped:   # the trial's clean-up has SIGKILLed it, 5 s after its SIGINT went unheard
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGCONT)
+    assert stopped and time.monotonic() - t0 < 60.0
 
 
 def test_node_processes_end_with_a_trial_that_crashed(tmp_path):

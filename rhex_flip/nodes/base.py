@@ -196,9 +196,10 @@ class SensorQosSettings:
 
 def declare_sensor_qos(node: Node) -> QoSProfile:
     """The QoS profile of the node's sensor subscriptions (read-only: takes effect at restart)."""
-    if declare_config(node, SensorQosSettings).sensor_qos == "reliable":
-        return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    return qos_profile_sensor_data
+    reliability = ReliabilityPolicy.RELIABLE
+    if declare_config(node, SensorQosSettings).sensor_qos == "sensor_data":
+        reliability = qos_profile_sensor_data.reliability   # best effort; keep last 10 (rclpy's profile: 5)
+    return QoSProfile(depth=10, reliability=reliability)
 
 
 def declare_sync_timeout(node: Node) -> int:

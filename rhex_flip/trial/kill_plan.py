@@ -13,6 +13,13 @@ from rhex_flip.trial.graph import CONTROLLER_NODES
 from rhex_flip.trial.processes import TrialError, check_alive, kill_process, start_process
 
 
+# A SIGKILLed participant can leave FastDDS 2.14's shared-memory transport unable to deliver to the
+# participant that replaces it, or to its peers (eProsima/Fast-DDS#5469, open): a graph whose nodes are
+# killed and restarted talks over UDP on localhost alone. Seen once in CI (the restarted
+# thrust_optimizer never answered); see README "Fail-safe behaviour".
+CRASH_SAFE_TRANSPORT = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+
+
 @dataclass
 class KillPlan:
     """TrialOptions.kill parsed: "NODE@PHASE[+RESTART_DELAY]"."""
@@ -47,8 +54,9 @@ class Killer:
     Times t_kill and t_restart are the trial client's sim time when it happened.
     """
 
-    def __init__(self, plan: KillPlan | None, procs: dict, commands: dict, log_dir: Path):
-        self.plan, self.procs, self.commands, self.log_dir = plan, procs, commands, log_dir
+    def __init__(self, plan: KillPlan | None, procs: dict, commands: dict, log_dir: Path,
+                 env: dict[str, str] | None = None):
+        self.plan, self.procs, self.commands, self.log_dir, self.env = plan, procs, commands, log_dir, env
         self.t_kill = self.t_restart = None
         self.wall_restart = None  # time.monotonic() of the restart
 
@@ -68,7 +76,8 @@ class Killer:
             kill_process(self.procs[plan.node])
             self.t_kill = client.t
         elif self.down and plan.restart_delay is not None and client.t >= self.t_kill + plan.restart_delay:
-            self.procs[plan.node] = start_process(plan.node, self.commands[plan.node], self.log_dir, append=True)
+            self.procs[plan.node] = start_process(plan.node, self.commands[plan.node], self.log_dir, append=True,
+                                                  env=self.env)
             self.t_restart, self.wall_restart = client.t, time.monotonic()
 
     def record(self) -> dict | None:

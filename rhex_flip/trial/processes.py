@@ -25,10 +25,12 @@ def node_commands(files: list[str]) -> dict[str, list[str]]:
     return {name: [str(lib / name), *ros_args(files)] for name in NODES}
 
 
-def start_process(name: str, command: list[str], log_dir: Path, append: bool = False) -> subprocess.Popen:
-    """Start one node; its console goes to log_dir/NAME.log (appended to on a restart)."""
+def start_process(name: str, command: list[str], log_dir: Path, append: bool = False,
+                  env: dict[str, str] | None = None) -> subprocess.Popen:
+    """Start one node, with `env` added to this process's environment; its console goes to log_dir/NAME.log
+    (appended to on a restart)."""
     log = open(log_dir / f"{name}.log", "a" if append else "w")
-    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ),
+    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})},
                             start_new_session=True, preexec_fn=_end_with_parent)
 
 
@@ -41,8 +43,9 @@ def _end_with_parent() -> None:
         pass
 
 
-def start_processes(commands: dict[str, list[str]], log_dir: Path) -> dict[str, subprocess.Popen]:
-    return {name: start_process(name, cmd, log_dir) for name, cmd in commands.items()}
+def start_processes(commands: dict[str, list[str]], log_dir: Path,
+                    env: dict[str, str] | None = None) -> dict[str, subprocess.Popen]:
+    return {name: start_process(name, cmd, log_dir, env=env) for name, cmd in commands.items()}
 
 
 def kill_process(proc: subprocess.Popen) -> None:

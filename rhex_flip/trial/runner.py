@@ -29,7 +29,7 @@ from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.trial import metrics
 from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, parameter_files
-from rhex_flip.trial.kill_plan import KillPlan, Killer
+from rhex_flip.trial.kill_plan import CRASH_SAFE_TRANSPORT, KillPlan, Killer
 from rhex_flip.trial.processes import TrialError, check_alive, keep_logs, node_commands, start_processes, stop_processes
 from rhex_flip.trial.recorder import BagRecorder
 from rhex_flip_msgs.action import SelfRight
@@ -219,8 +219,9 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             doc = graph_parameters(opts.surface, opts.controller, opts.seed, clock_mode, opts.sim_params_file,
                                    _with_pause(opts))
             commands = node_commands(parameter_files(opts.surface, doc, tmp.name))
-            procs.update(start_processes(commands, Path(tmp.name)))
-            killer = Killer(plan, procs, commands, Path(tmp.name))
+            env = CRASH_SAFE_TRANSPORT if plan else None
+            procs.update(start_processes(commands, Path(tmp.name), env))
+            killer = Killer(plan, procs, commands, Path(tmp.name), env)
             context = rclpy.Context()
             rclpy.init(context=context)
             executor = make_executor(context)
@@ -376,7 +377,9 @@ class _Goal:
         if killer.down or client.t_answered <= killer.t_restart:
             if not killer.down and time.monotonic() - killer.wall_restart > opts.rejoin_timeout:
                 raise TrialError(f"the restarted thrust_optimizer did not answer within {opts.rejoin_timeout:g} s "
-                                 "of wall time (node logs: logs/ in the bag folder)")
+                                 f"of wall time: restarted at t = {killer.t_restart:.3f} s, samples seen up to "
+                                 f"{client.t:.3f} s, answered up to {client.t_answered:.3f} s "
+                                 "(node logs: logs/ in the bag folder)")
             return _WAIT
         self.lost, self.next_try = False, client.t
         return None
