@@ -78,16 +78,23 @@ def test_lockstep_answer_drives_the_motors_one_period_later():
     assert np.all(effort[0.014] > 1.0)                   # positive duty: positive hip torque (eq. 14)
 
 
-def test_realtime_steps_on_the_wall_clock_and_counts_what_it_misses():
-    """Realtime: one sample per 2 ms tick, stamped when taken; a tick that comes late (a loaded machine)
-    is not made up for but counted, so samples + late ticks account for the wall time."""
+def test_realtime_keeps_the_physics_on_the_wall_clock_and_counts_what_it_skips():
+    """Realtime: each 2 ms tick steps the physics up to the wall clock and publishes the newest sample, stamped
+    with its physics time. After a late tick (a loaded machine) the periods in between are stepped unpublished
+    and counted: every stamp gap is a whole number of periods, the stamps span the wall time, and the samples
+    published + late ticks account for that span (they had over-counted it, 179 + 1181 for 1262)."""
     msgs, counters = run_sim("realtime", lambda m: [0.0] * 6, 3.0)
     t, received = stamps(msgs["joints"]), msgs["received"]
     assert np.all(np.diff(t) > 0) and t[-1] - t[0] > 2.0
+    periods = np.diff(t) / 0.002
+    np.testing.assert_allclose(periods, np.round(periods), atol=1e-3)   # physics time: whole periods
     lag = received - t
-    assert lag.min() > -1e-3 and np.median(lag) < 0.005  # stamped on the wall clock when taken
-    ticks = len(t) - 1 + counters.get("late_ticks", 0)
-    assert ticks == pytest.approx((t[-1] - t[0]) / 0.002, rel=0.05), (len(t), counters)
+    assert lag.min() > -1.5e-3 and np.median(lag) < 0.005   # published as the wall clock reaches its stamp
+    assert t[-1] - t[0] == pytest.approx(received[-1] - received[0], abs=0.05)   # the physics kept up
+    stepped = int(round((t[-1] - t[0]) / 0.002))
+    late = counters.get("late_ticks", 0)   # also counts what was skipped before the first received sample
+    assert len(t) - 1 <= stepped <= len(t) - 1 + late
+    assert len(t) - 1 + late == pytest.approx(stepped, rel=0.05), (len(t), counters)
     for key in ("imu", "truth"):  # every sample publishes all topics with the same stamp (the last few of
         other = stamps(msgs[key])  # either topic may still be in flight when the probe stops)
         end = min(t[-1], other[-1])

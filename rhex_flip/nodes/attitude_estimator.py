@@ -15,7 +15,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
 from rhex_flip.model import kinematics as kin
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip.spec import param, validate
@@ -45,8 +45,8 @@ class AttitudeEstimatorNode(Node):
                                     takes_effect="applies at the next sample").world_frame
         self.est = AttitudeEstimator(cfg, robot=self.robot)
         self.diag = Diagnostics(self, "attitude")
-        self.pub_imu = self.create_publisher(Imu, "imu/data", 10)
-        self.pub_att = self.create_publisher(Attitude, "rhex/attitude", 10)
+        self.pub_imu = self.create_publisher(Imu, "imu/data", stream_qos())
+        self.pub_att = self.create_publisher(Attitude, "rhex/attitude", stream_qos())
         self.sync = StampSync("imu", ["joints"], self.on_sample, declare_sync_timeout(self))
         qos = declare_sensor_qos(self)
         self.create_subscription(Imu, "imu/data_raw", lambda m: self.sync.put("imu", stamp_ns(m.header.stamp), m, wall_ns()), qos)

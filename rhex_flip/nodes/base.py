@@ -181,6 +181,16 @@ class SyncSettings:
 
 SENSOR_QOS = ("sensor_data", "reliable")
 
+# [samples] what the publishers of the 500 Hz streams keep (0.2 s). A reliable reader that falls behind (a
+# recorder on a loaded machine, a UDP datagram lost) is served from this history; KEEP_LAST drops what is
+# older, and with 10 a recorder lost 16-26 samples in a row under load. The loop's subscriptions keep 10.
+STREAM_HISTORY = 100
+
+
+def stream_qos() -> QoSProfile:
+    """QoS of a 500 Hz stream's publisher: reliable, volatile, keep last STREAM_HISTORY."""
+    return QoSProfile(depth=STREAM_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
+
 
 @dataclasses.dataclass(frozen=True)
 class SensorQosSettings:

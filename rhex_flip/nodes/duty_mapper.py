@@ -21,7 +21,7 @@ from sensor_msgs.msg import BatteryState, JointState
 from rhex_flip.control.duty_map import DutyMapper
 from rclpy.clock import Clock, ClockType
 
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
 from rhex_flip.spec import param, validate
@@ -47,7 +47,7 @@ class DutyMapperNode(Node):
                                  takes_effect="applies at once").command_timeout
         self.mapper = DutyMapper(robot, command_timeout=timeout, state_timeout=timeout)
         self.diag = Diagnostics(self, "duty mapping")
-        self.pub = self.create_publisher(MotorDuty, "motor/duty", 10)
+        self.pub = self.create_publisher(MotorDuty, "motor/duty", stream_qos())
         # Each command is mapped with the hip speeds of the sample it answers (same stamp).
         self.sync = StampSync("torque", ["joints"], self.on_command, declare_sync_timeout(self))
         self.battery = StampedHistory()

@@ -3,7 +3,10 @@
 Publishes imu/data_raw (REP-145), joint_states, battery, rhex/ground_truth and
 /clock; subscribes motor/duty. clock_mode 'lockstep' publishes a sample,
 waits for the duty that answers it (same stamp), then steps: deterministic on
-a loaded machine. 'realtime' steps on the wall clock at the control rate.
+a loaded machine. 'realtime' keeps the physics on the wall clock: each 2 ms
+tick steps it up to the node clock and publishes the newest sample, stamped
+with its physics time (as a hardware-stamped IMU), so that stamps and physics
+never part when a tick comes late.
 Either way a duty older than watchdog_timeout (node clock) acts as zero, and
 the duty computed from a sample acts one period later, as on the robot.
 
@@ -31,7 +34,8 @@ from std_srvs.srv import Trigger
 
 from rhex_flip import suite
 from rhex_flip.model.params import config_dir, read_ros_parameters
-from rhex_flip.nodes.base import Diagnostics, StartupError, declare_config, declare_robot, declare_surface, main_for
+from rhex_flip.nodes.base import (Diagnostics, StartupError, declare_config, declare_robot, declare_surface, main_for,
+                                  stream_qos)
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.sim.duty_latch import DutyLatch
 from rhex_flip.sim.faults import FaultySimulator, PlantFaults
@@ -60,6 +64,9 @@ class RhexSimSettings:
     follower_window: float = param(0.0, "lockstep: stay at most this far ahead of the newest stamp on "
                                    "rhex_sim/follower (a recorder that must miss nothing); 0: no follower", "s",
                                    0.0, 10.0)
+    max_catch_up: float = param(0.1, "realtime: after a late tick the physics steps up to the wall clock, the "
+                                "periods in between unpublished (late_ticks), by at most this much; beyond it the "
+                                "world waits (lost_periods)", "s", 0.002, 1.0, name="realtime_max_catch_up")
     battery_period: float = param(0.02, "battery state publication period", "s", 0.002, 10.0)
     world_frame: str = param("odom", "frame of the ground truth")
     pause_at: float = param(0.0, "sim time at which to pause (lockstep) until rhex_sim/start; 0: never. A trial "
@@ -95,6 +102,7 @@ class RhexSimNode(Node):
         self.seed, self.mode, timeout = settings.seed, settings.clock_mode, settings.watchdog_timeout
         self.answer_timeout, self.follower_window = settings.lockstep_answer_timeout, settings.follower_window
         self.battery_period, self.frame = settings.battery_period, settings.world_frame
+        self.max_catch_up = settings.max_catch_up
         pause_at, autostart, self.imu_frame = settings.pause_at, settings.autostart, settings.imu_frame
         self.plant_faults = declare_config(self, PlantFaults)
         imu_drop_rate, latency = settings.imu_drop_rate, settings.sensor_latency
@@ -106,17 +114,16 @@ class RhexSimNode(Node):
         self.faults = SensorMessageFaults(latency, imu_drop_rate, self.seed)
         self.lock = Lockstep(self.answer_timeout, self.follower_window, pause_at, autostart)
         self._last_out = None      # (JointState, Imu or None) last released: offered again while nobody answers
-        self._last_tick = None
         self.period = sim_params.control_period
         self.z_rest = float(self.sim.sample().truth.position[2])
         self.latch = DutyLatch(timeout, delay_steps=1 if self.mode == "lockstep" else 0)
         self.diag = Diagnostics(self, "simulated hardware")
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos)
-        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", qos)
-        self.pub_js = self.create_publisher(JointState, "joint_states", qos)
-        self.pub_bat = self.create_publisher(BatteryState, "battery", qos)
-        self.pub_truth = self.create_publisher(BodyState, "rhex/ground_truth", qos)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", stream_qos())
+        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", stream_qos())
+        self.pub_js = self.create_publisher(JointState, "joint_states", stream_qos())
+        self.pub_bat = self.create_publisher(BatteryState, "battery", stream_qos())
+        self.pub_truth = self.create_publisher(BodyState, "rhex/ground_truth", stream_qos())
         self.create_subscription(MotorDuty, "motor/duty", self.on_duty, qos)
         self.create_service(ResetSim, "rhex_sim/reset", self.on_reset)
         if self.follower_window > 0.0:
@@ -164,7 +171,7 @@ class RhexSimNode(Node):
         if self.mode == "realtime":
             if not self.lock.running:
                 self.lock.running = True
-                self._t0_ns = self.get_clock().now().nanoseconds
+                self._t0_ns = self.get_clock().now().nanoseconds - int(round(self.sim.time * 1e9))
         else:
             action = self.lock.start()
             if action is Action.STEP:   # paused after an answer: step on
@@ -187,18 +194,27 @@ class RhexSimNode(Node):
             self.advance()
 
     def on_realtime_tick(self):
-        now = self._wall.now().nanoseconds
-        if self._last_tick is not None:  # a tick later than 1.5 periods missed a period
-            late = int(round((now - self._last_tick) * 1e-9 / self.period)) - 1
-            if late > 0:
-                self.diag.count("late_ticks", late)
-        self._last_tick = now
-        if self.lock.running:
-            self.advance()
+        """Step the physics up to the node clock and publish the newest sample. Periods stepped unpublished after
+        a late tick count as late_ticks; beyond max_catch_up the world waits (t0 moves on: lost_periods), so
+        published samples + late_ticks account for the wall time and stamps always carry physics time."""
+        if not self.lock.running:
+            return
+        due = int(round((self.now_s() - self.sim.time) / self.period))   # whole periods the physics is behind
+        if due <= 0:
+            return
+        cap = max(1, int(round(self.max_catch_up / self.period)))
+        if due > cap:
+            self._t0_ns += int(round((due - cap) * self.period * 1e9))
+            self.diag.count("lost_periods", due - cap)
+        if due > 1:
+            self.diag.count("late_ticks", due - 1)
+        for k in range(min(due, cap)):
+            self.advance(publish=k == min(due, cap) - 1)
 
     # -- physics -------------------------------------------------------------------
-    def advance(self):
-        """Step once (realtime) or, in lockstep, until a released sample awaits its answer."""
+    def advance(self, publish: bool = True):
+        """Step once (realtime; publish: the sample too) or, in lockstep, until a released sample awaits its
+        answer."""
         while True:
             if self.mode == "lockstep" and self.lock.before_step(self.sim.time) is not Action.STEP:
                 return   # paused until rhex_sim/start, or held until the follower catches up
@@ -206,7 +222,11 @@ class RhexSimNode(Node):
             self.sim.step(duty)
             self.diag.counters["watchdog_trips"] = self.latch.watchdog_trips
             self.diag.counters["rejected_motor_commands"] = self.sim.rejections.total
-            if self.publish_sample() or self.mode != "lockstep":
+            if self.mode != "lockstep":
+                if publish:
+                    self.publish_sample()
+                return
+            if self.publish_sample():
                 return
 
     def publish_sample(self) -> bool:
@@ -215,7 +235,7 @@ class RhexSimNode(Node):
         Returns whether an answer is now awaited: a sample with its IMU message was released.
         """
         s = self.sim.sample()
-        ns = self.stamp_of(s.t) if self.mode == "lockstep" else self.get_clock().now().nanoseconds
+        ns = self.stamp_of(s.t)
         stamp = rclpy.time.Time(nanoseconds=ns).to_msg()
         if self.mode == "lockstep":
             self.pub_clock.publish(ClockMsg(clock=stamp))
@@ -300,7 +320,7 @@ class RhexSimNode(Node):
         self.lock.reset()
         self.z_rest = float(self.sim.sample().truth.position[2])
         # Stamps stay monotonic across resets: sim time restarts at 0 after this offset.
-        self._t0_ns = (self.get_clock().now().nanoseconds if self.mode == "realtime"
+        self._t0_ns = (self.get_clock().now().nanoseconds - int(round(self.sim.time * 1e9)) if self.mode == "realtime"
                        else self._last_stamp_ns + int(round(self.period * 1e9)))
         self._last_battery = -float("inf")
         if not self.publish_sample() and self.mode == "lockstep" and self.lock.running:

@@ -23,7 +23,7 @@ from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.start_gate import StartGate, StartGateConfig
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_surface, declare_sensor_qos, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_surface, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
 from rhex_flip.spec import ParameterError, check_field, param, validate
@@ -74,8 +74,8 @@ class ThrustOptimizerNode(Node):
         self.running_controller = self.controller   # the machine's (a goal may name another)
         self.machine = self.make_machine(self.controller)
         self.diag = Diagnostics(self, "maximal thrust")
-        self.pub_torque = self.create_publisher(HipTorque, "rhex/hip_torque", 10)
-        self.pub_state = self.create_publisher(FlipState, "rhex/flip_state", 10)
+        self.pub_torque = self.create_publisher(HipTorque, "rhex/hip_torque", stream_qos())
+        self.pub_state = self.create_publisher(FlipState, "rhex/flip_state", stream_qos())
         self.sync = StampSync("contact", ["att", "joints"], self.on_sample, declare_sync_timeout(self))
         put = self.sync.put
         self.create_subscription(ToeContact, "rhex/toe_contact", lambda m: put("contact", stamp_ns(m.header.stamp), m, wall_ns()), 10)

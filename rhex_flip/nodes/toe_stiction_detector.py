@@ -13,7 +13,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip_msgs.msg import Attitude, ToeContact
@@ -29,7 +29,7 @@ class ToeStictionDetectorNode(Node):
                              takes_effect="applies at the next sample; the detector starts afresh")
         self.det = ToeContactDetector(self.robot, cfg)
         self.diag = Diagnostics(self, "toe stiction")
-        self.pub = self.create_publisher(ToeContact, "rhex/toe_contact", 10)
+        self.pub = self.create_publisher(ToeContact, "rhex/toe_contact", stream_qos())
         self.sync = StampSync("att", ["joints"], self.on_sample, declare_sync_timeout(self))
         self.create_subscription(Attitude, "rhex/attitude",
                                  lambda m: self.sync.put("att", stamp_ns(m.header.stamp), m, wall_ns()), 10)

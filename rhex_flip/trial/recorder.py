@@ -47,7 +47,7 @@ from rhex_flip.trial.bag_io import message_definition
 
 SUITE_TOPICS = suite.TOPICS   # relative names resolve in the node's namespace
 
-QUEUE_DEPTH = 1000  # [messages] per topic: 2 s at 500 Hz of recorder lag before a loss (a loaded machine)
+QUEUE_DEPTH = 1000  # [messages] per topic: 2 s at 500 Hz of callbacks behind (the writers keep 0.2 s: STREAM_HISTORY)
 
 
 def topic_qos(topic: str) -> QoSProfile:
