@@ -17,6 +17,7 @@ from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
 from rhex_flip.model import kinematics as kin
 from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
+from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip.spec import param, validate
 from rhex_flip_msgs.msg import Attitude
@@ -35,7 +36,8 @@ class AttitudeEstimatorSettings:
 
 
 class AttitudeEstimatorNode(Node):
-    def __init__(self, **node_kwargs):
+    def __init__(self, bus: LocalBus | None = None, **node_kwargs):
+        """bus: the process's LocalBus when it shares the process with the other controller nodes."""
         super().__init__("attitude_estimator", **node_kwargs)
         self.robot = declare_robot(self)
         cfg = declare_config(self, AttitudeConfig, apply=self.apply_config,
@@ -45,12 +47,12 @@ class AttitudeEstimatorNode(Node):
                                     takes_effect="applies at the next sample").world_frame
         self.est = AttitudeEstimator(cfg, robot=self.robot)
         self.diag = Diagnostics(self, "attitude")
-        self.pub_imu = self.create_publisher(Imu, "imu/data", stream_qos())
-        self.pub_att = self.create_publisher(Attitude, "rhex/attitude", stream_qos())
+        self.pub_imu = publisher(self, bus, Imu, "imu/data", stream_qos())
+        self.pub_att = publisher(self, bus, Attitude, "rhex/attitude", stream_qos())
         self.sync = StampSync("imu", ["joints"], self.on_sample, declare_sync_timeout(self))
         qos = declare_sensor_qos(self)
-        self.create_subscription(Imu, "imu/data_raw", lambda m: self.sync.put("imu", stamp_ns(m.header.stamp), m, wall_ns()), qos)
-        self.create_subscription(JointState, "joint_states",
+        subscribe(self, bus, Imu, "imu/data_raw", lambda m: self.sync.put("imu", stamp_ns(m.header.stamp), m, wall_ns()), qos)
+        subscribe(self, bus, JointState, "joint_states",
                                  lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()), qos)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._last_ns = None

@@ -28,6 +28,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from rhex_flip import spec
 from rhex_flip.model import params as P
+from rhex_flip.nodes.local_bus import LocalBus
 from rhex_flip.spec import ParameterError, param
 
 _TYPES = {"bool": Parameter.Type.BOOL, "int": Parameter.Type.INTEGER, "float": Parameter.Type.DOUBLE,
@@ -336,7 +337,8 @@ def usage(node_classes) -> str:
 
 
 def main_for_all(node_classes, args=None) -> int:
-    """main() for one or several nodes in one process, on one EventsExecutor."""
+    """main() for one or several nodes in one process, on one EventsExecutor; several share a LocalBus (give
+    them in chain order)."""
     if _wants_help(args):
         print(usage(node_classes))
         return 0
@@ -348,11 +350,12 @@ def main_for_all(node_classes, args=None) -> int:
         return 2
     stop = _stop_on_signals()
     nodes = []
+    bus = LocalBus() if len(node_classes) > 1 else None   # nodes sharing the process hand samples on directly
     try:
         executor = make_executor()
         for node_class in node_classes:
             try:
-                nodes.append(node_class())
+                nodes.append(node_class() if bus is None else node_class(bus=bus))
             except StartupError as exc:
                 print(f"[{node_class.__name__}] cannot start: {exc}", file=sys.stderr)
                 return 2

@@ -23,6 +23,7 @@ from rclpy.clock import Clock, ClockType
 
 from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
+from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
 from rhex_flip.spec import param, validate
 from rhex_flip_msgs.msg import HipTorque, MotorDuty
@@ -40,22 +41,23 @@ class DutyMapperSettings:
 
 
 class DutyMapperNode(Node):
-    def __init__(self, **node_kwargs):
+    def __init__(self, bus: LocalBus | None = None, **node_kwargs):
+        """bus: the process's LocalBus when it shares the process with the other controller nodes."""
         super().__init__("duty_mapper", **node_kwargs)
         robot = declare_robot(self)
         timeout = declare_config(self, DutyMapperSettings, apply=self.apply_settings,
                                  takes_effect="applies at once").command_timeout
         self.mapper = DutyMapper(robot, command_timeout=timeout, state_timeout=timeout)
         self.diag = Diagnostics(self, "duty mapping")
-        self.pub = self.create_publisher(MotorDuty, "motor/duty", stream_qos())
+        self.pub = publisher(self, bus, MotorDuty, "motor/duty", stream_qos())
         # Each command is mapped with the hip speeds of the sample it answers (same stamp).
         self.sync = StampSync("torque", ["joints"], self.on_command, declare_sync_timeout(self))
         self.battery = StampedHistory()
-        self.create_subscription(HipTorque, "rhex/hip_torque",
+        subscribe(self, bus, HipTorque, "rhex/hip_torque",
                                  lambda m: self.sync.put("torque", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         qos = declare_sensor_qos(self)
-        self.create_subscription(JointState, "joint_states", self.on_joint_state, qos)
-        self.create_subscription(BatteryState, "battery", self.on_battery, qos)
+        subscribe(self, bus, JointState, "joint_states", self.on_joint_state, qos)
+        subscribe(self, bus, BatteryState, "battery", self.on_battery, qos)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(timeout / 2.0, self.on_watchdog)
         self._zeroed = False

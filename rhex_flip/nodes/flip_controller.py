@@ -1,11 +1,11 @@
 """flip_controller: the four on-robot controller nodes in one process.
 
 attitude_estimator, toe_stiction_detector, thrust_optimizer and duty_mapper,
-unchanged, on one EventsExecutor. Measured by latency_bench (README, Results),
-it answers at about half the latency and CPU of four processes: most of the
-difference is the cost of sending through DDS. The recommended way to run the
-controller on the robot;
-parameters are given per node as usual (--params-file with node sections, or /**).
+unchanged, on one EventsExecutor and one LocalBus (rhex_flip.nodes.local_bus):
+each sample goes down the chain by direct calls, and a topic goes out through
+DDS only while someone outside listens. The recommended way to run the
+controller on the robot (latency and CPU: README, Results); parameters are
+given per node as usual (--params-file with node sections, or /**).
 """
 from rhex_flip import suite
 from rhex_flip.nodes.base import main_for_all

@@ -25,6 +25,7 @@ from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.start_gate import StartGate, StartGateConfig
 from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_surface, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
+from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
 from rhex_flip.spec import ParameterError, check_field, param, validate
 from rhex_flip_msgs.action import SelfRight
@@ -56,7 +57,8 @@ class _PendingGoal:
 
 
 class ThrustOptimizerNode(Node):
-    def __init__(self, **node_kwargs):
+    def __init__(self, bus: LocalBus | None = None, **node_kwargs):
+        """bus: the process's LocalBus when it shares the process with the other controller nodes."""
         super().__init__("thrust_optimizer", **node_kwargs)
         self.robot = declare_robot(self)
         self.surface = declare_surface(self)
@@ -74,15 +76,15 @@ class ThrustOptimizerNode(Node):
         self.running_controller = self.controller   # the machine's (a goal may name another)
         self.machine = self.make_machine(self.controller)
         self.diag = Diagnostics(self, "maximal thrust")
-        self.pub_torque = self.create_publisher(HipTorque, "rhex/hip_torque", stream_qos())
-        self.pub_state = self.create_publisher(FlipState, "rhex/flip_state", stream_qos())
+        self.pub_torque = publisher(self, bus, HipTorque, "rhex/hip_torque", stream_qos())
+        self.pub_state = publisher(self, bus, FlipState, "rhex/flip_state", stream_qos())
         self.sync = StampSync("contact", ["att", "joints"], self.on_sample, declare_sync_timeout(self))
         put = self.sync.put
-        self.create_subscription(ToeContact, "rhex/toe_contact", lambda m: put("contact", stamp_ns(m.header.stamp), m, wall_ns()), 10)
-        self.create_subscription(Attitude, "rhex/attitude", lambda m: put("att", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+        subscribe(self, bus, ToeContact, "rhex/toe_contact", lambda m: put("contact", stamp_ns(m.header.stamp), m, wall_ns()), 10)
+        subscribe(self, bus, Attitude, "rhex/attitude", lambda m: put("att", stamp_ns(m.header.stamp), m, wall_ns()), 10)
         qos = declare_sensor_qos(self)
-        self.create_subscription(JointState, "joint_states", lambda m: put("joints", stamp_ns(m.header.stamp), m, wall_ns()), qos)
-        self.create_subscription(BatteryState, "battery", self.on_battery, qos)
+        subscribe(self, bus, JointState, "joint_states", lambda m: put("joints", stamp_ns(m.header.stamp), m, wall_ns()), qos)
+        subscribe(self, bus, BatteryState, "battery", self.on_battery, qos)
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.battery = StampedHistory()
         self.order = StampOrder()

@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
 from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
+from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
 from rhex_flip_msgs.msg import Attitude, ToeContact
 
@@ -22,18 +23,19 @@ NOMINAL_DT = 0.002   # [s] the IMU period: the encoder velocity's time base when
 
 
 class ToeStictionDetectorNode(Node):
-    def __init__(self, **node_kwargs):
+    def __init__(self, bus: LocalBus | None = None, **node_kwargs):
+        """bus: the process's LocalBus when it shares the process with the other controller nodes."""
         super().__init__("toe_stiction_detector", **node_kwargs)
         self.robot = declare_robot(self)
         cfg = declare_config(self, ContactConfig, apply=self.apply_config,
                              takes_effect="applies at the next sample; the detector starts afresh")
         self.det = ToeContactDetector(self.robot, cfg)
         self.diag = Diagnostics(self, "toe stiction")
-        self.pub = self.create_publisher(ToeContact, "rhex/toe_contact", stream_qos())
+        self.pub = publisher(self, bus, ToeContact, "rhex/toe_contact", stream_qos())
         self.sync = StampSync("att", ["joints"], self.on_sample, declare_sync_timeout(self))
-        self.create_subscription(Attitude, "rhex/attitude",
+        subscribe(self, bus, Attitude, "rhex/attitude",
                                  lambda m: self.sync.put("att", stamp_ns(m.header.stamp), m, wall_ns()), 10)
-        self.create_subscription(JointState, "joint_states",
+        subscribe(self, bus, JointState, "joint_states",
                                  lambda m: self.sync.put("joints", stamp_ns(m.header.stamp), m, wall_ns()),
                                  declare_sensor_qos(self))
         self.create_timer(0.01, lambda: self.sync.poll(wall_ns()), clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -17,6 +17,7 @@ import yaml
 from rhex_flip import suite
 from rhex_flip.model.params import config_dir, surface_path
 from rhex_flip.nodes.base import make_executor
+from rhex_flip.nodes.local_bus import LocalBus
 
 NODES = {name: suite.node_class(name) for name in suite.NODES}   # name -> node class
 CONTROLLER_NODES = suite.CONTROLLER_NODES
@@ -68,9 +69,11 @@ class InProcessGraph:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, args=ros_args(parameter_files(surface, doc, self._tmp.name)))
         self.nodes = {}
+        bus = LocalBus()   # the controller nodes hand samples on directly, as in flip_controller
         try:
             for name in nodes:
-                self.nodes[name] = NODES[name](context=self.context)
+                kwargs = {"bus": bus} if name in CONTROLLER_NODES else {}
+                self.nodes[name] = NODES[name](context=self.context, **kwargs)
         except BaseException:
             self.close()
             raise
