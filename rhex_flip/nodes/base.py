@@ -184,7 +184,7 @@ SENSOR_QOS = ("sensor_data", "reliable")
 
 # [samples] what the publishers of the 500 Hz streams keep (0.2 s). A reliable reader that falls behind (a
 # recorder on a loaded machine, a UDP datagram lost) is served from this history; KEEP_LAST drops what is
-# older, and with 10 a recorder lost 16-26 samples in a row under load. The loop's subscriptions keep 10.
+# older, and with 10 a recorder lost 1-25 samples in a row under load. The loop's subscriptions keep 10.
 STREAM_HISTORY = 100
 
 
