@@ -31,12 +31,12 @@ def start_process(name: str, command: list[str], log_dir: Path, append: bool = F
     (appended to on a restart)."""
     log = open(log_dir / f"{name}.log", "a" if append else "w")
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})},
-                            start_new_session=True, preexec_fn=_end_with_parent)
+                            start_new_session=True, preexec_fn=end_with_parent)
 
 
-def _end_with_parent() -> None:
-    """In the child: SIGTERM when the trial's process dies (Linux prctl PR_SET_PDEATHSIG), so that a trial
-    that crashes leaves no node processes behind."""
+def end_with_parent() -> None:
+    """In a child (a node, a sweep worker): SIGTERM when its parent dies (Linux prctl PR_SET_PDEATHSIG), so
+    that a trial or sweep that crashes or is killed leaves no process behind."""
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # 1: PR_SET_PDEATHSIG
     except OSError:   # not Linux: the trial's own clean-up only

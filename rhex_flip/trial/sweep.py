@@ -68,7 +68,9 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+    from rhex_flip.trial.processes import end_with_parent
     from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial  # after the domain is set
+    end_with_parent()   # a killed flip_sweep leaves no worker sweeping on
 
     while (task := tasks.get()) is not None:
         surface, controller, seed, bag, fault, plant, kind = task
