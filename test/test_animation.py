@@ -8,11 +8,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from ament_index_python.packages import get_package_prefix
 from PIL import Image
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from rhex_flip.trial.processes import executable
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.mjcf import build_mjcf
@@ -30,7 +30,7 @@ TOE_CONTACT_LATER = "std_msgs/Header header\nbool[3] in_contact\nfloat64[3] toe_
 def trial_bag(tmp_path_factory):
     """`make trial`'s path: flip_trial (one process, lockstep) writes bag, figures and animation together."""
     bag = tmp_path_factory.mktemp("anim") / "linoleum"
-    exe = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "flip_trial"
+    exe = executable("flip_trial")
     done = subprocess.run([str(exe), "--single-process", "--bag", str(bag), "--json"],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]

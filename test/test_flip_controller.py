@@ -1,12 +1,11 @@
 """flip_controller: the four controller nodes composed in one installed process close the loop."""
 import os
 import subprocess
-from pathlib import Path
 
 import rclpy
-from ament_index_python.packages import get_package_prefix
 from rclpy.parameter import Parameter
 
+from rhex_flip.trial.processes import executable
 from rhex_flip.model.params import config_dir, surface_path
 from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.rhex_sim import RhexSimNode
@@ -15,7 +14,7 @@ from ros_helpers import RosContext, spin_until
 
 
 def test_composed_controller_answers_every_lockstep_sample():
-    exe = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "flip_controller"
+    exe = executable("flip_controller")
     proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(config_dir() / "robot.yaml"),
                              "--params-file", str(surface_path("linoleum")), "-p", "use_sim_time:=true",
                              "-p", "input_sync_timeout:=1.0"],

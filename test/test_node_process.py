@@ -4,17 +4,16 @@ import os
 import signal
 import subprocess
 import time
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import rclpy
-from ament_index_python.packages import get_package_prefix
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import BatteryState, JointState
 
+from rhex_flip.trial.processes import executable
 from rhex_flip.model.motor import duty_from_torque
 from rhex_flip.model.params import load_robot
 from rhex_flip_msgs.msg import HipTorque, MotorDuty
@@ -22,7 +21,7 @@ from ros_helpers import RosContext, spin_until
 
 
 def start_executable(name, *ros_args):
-    exe = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / name
+    exe = executable(name)
     return subprocess.Popen([str(exe), "--ros-args", *ros_args], env=dict(os.environ),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -117,7 +116,7 @@ def test_a_stop_signal_ends_a_busy_executable_cleanly(name, args, topic, msg_typ
 @pytest.mark.parametrize("name, parameter", [("thrust_optimizer", "tail_force_margin"), ("rhex_sim", "clock_mode"),
                                              ("flip_controller", "stiction_method")])
 def test_help_describes_the_node_and_its_parameters_and_exits(name, parameter):
-    exe = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / name
+    exe = executable(name)
     out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.startswith(f"usage: {name}") and f"`{parameter}`" in out.stdout and "Parameters of" in out.stdout

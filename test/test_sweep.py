@@ -186,7 +186,7 @@ def test_params_are_checked_before_any_trial_runs(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
-def test_a_killed_sweep_leaves_no_worker_or_node_sweeping_on(tmp_path):
+def test_a_killed_sweep_leaves_no_worker_sweeping_on(tmp_path):
     """SIGKILL of flip_sweep mid-run: its workers end too (they had swept on for minutes, loading the
     machine)."""
     import os
@@ -194,13 +194,18 @@ def test_a_killed_sweep_leaves_no_worker_or_node_sweeping_on(tmp_path):
     import subprocess
     import time
     from pathlib import Path
-    from ament_index_python.packages import get_package_prefix
+
+    from rhex_flip.trial.processes import executable
 
     def children(pid):
         out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
         return [int(p) for p in out]
 
-    exe = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "flip_sweep"
+    def running(pid):   # not gone, and not a zombie awaiting its reaper
+        stat = Path(f"/proc/{pid}/stat")
+        return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+
+    exe = executable("flip_sweep")
     proc = subprocess.Popen([str(exe), "--jobs", "2", "--seeds", "6", "--scenarios", "linoleum", "--out",
                              str(tmp_path / "sweep")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
@@ -214,10 +219,9 @@ def test_a_killed_sweep_leaves_no_worker_or_node_sweeping_on(tmp_path):
     proc.kill()
     proc.wait()
     deadline = time.monotonic() + 5.0   # SIGTERM at once: well before their trials would end by themselves
-    while time.monotonic() < deadline and any(os.path.exists(f"/proc/{p}") and
-                                              not open(f"/proc/{p}/stat").read().split()[2] == "Z" for p in left):
+    while time.monotonic() < deadline and any(running(p) for p in left):
         time.sleep(0.2)
-    alive = [p for p in left if os.path.exists(f"/proc/{p}") and open(f"/proc/{p}/stat").read().split()[2] != "Z"]
+    alive = [p for p in left if running(p)]
     for p in alive:
         os.kill(p, signal.SIGKILL)
     assert not alive, f"{len(alive)} of {len(left)} processes still running 5 s after the sweep was killed"

@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
-from ament_index_python.packages import get_package_prefix
 from builtin_interfaces.msg import Time
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -24,7 +23,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import load_robot
 from rhex_flip.trial.bag_io import load_trial
-from rhex_flip.trial.processes import TrialError
+from rhex_flip.trial.processes import TrialError, executable
 from rhex_flip.trial.runner import TrialOptions, run_trial
 from ros_helpers import RosContext
 
@@ -98,7 +97,7 @@ def test_same_seed_same_trial_in_separate_processes(linoleum_trial, tmp_path):
 
 
 def flip_trial_exe():
-    return str(Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "flip_trial")
+    return executable("flip_trial")
 
 
 def test_flip_trial_json_summary_is_the_last_line_and_its_graph_keeps_to_its_own_domain(tmp_path):
@@ -206,7 +205,7 @@ def test_node_processes_end_with_a_trial_that_crashed(tmp_path):
     code = ("import os, sys; from pathlib import Path; from rhex_flip.trial.processes import start_process; "
             f"p = start_process('duty_mapper', [sys.argv[1]], Path({str(tmp_path)!r})); print(p.pid, flush=True); "
             "import time; time.sleep(3); os._exit(1)")
-    exe = str(Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / "duty_mapper")
+    exe = executable("duty_mapper")
     out = subprocess.run([sys.executable, "-c", code, exe], capture_output=True, text=True, timeout=60)
     pid = int(out.stdout.split()[0])
     deadline = time.monotonic() + 30.0   # its clean stop on SIGTERM, on a loaded machine (10 s failed once in CI)

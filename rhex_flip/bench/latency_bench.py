@@ -53,7 +53,7 @@ from rhex_flip import suite
 from rhex_flip.nodes.base import make_executor, spin
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.trial.graph import InProcessGraph, graph_parameters, parameter_files
-from rhex_flip.trial.processes import node_commands, start_processes, stop_processes
+from rhex_flip.trial.processes import executable, node_commands, start_processes, stop_processes
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import MotorDuty
 
@@ -185,7 +185,7 @@ def run_separate(duration: float, composed: bool = False) -> Result:
         commands = node_commands(parameter_files("linoleum", doc, tmp))
         if composed:
             sim = commands["rhex_sim"]
-            commands = {"rhex_sim": sim, "flip_controller": [str(Path(sim[0]).with_name("flip_controller")), *sim[1:]]}
+            commands = {"rhex_sim": sim, "flip_controller": [executable("flip_controller"), *sim[1:]]}
         procs = start_processes(commands, Path(tmp))
         try:
             context = rclpy.Context()

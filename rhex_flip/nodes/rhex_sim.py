@@ -119,11 +119,12 @@ class RhexSimNode(Node):
         self.latch = DutyLatch(timeout, delay_steps=1 if self.mode == "lockstep" else 0)
         self.diag = Diagnostics(self, "simulated hardware")
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", stream_qos())
-        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", stream_qos())
-        self.pub_js = self.create_publisher(JointState, "joint_states", stream_qos())
-        self.pub_bat = self.create_publisher(BatteryState, "battery", stream_qos())
-        self.pub_truth = self.create_publisher(BodyState, "rhex/ground_truth", stream_qos())
+        out = stream_qos()
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", out)
+        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", out)
+        self.pub_js = self.create_publisher(JointState, "joint_states", out)
+        self.pub_bat = self.create_publisher(BatteryState, "battery", out)
+        self.pub_truth = self.create_publisher(BodyState, "rhex/ground_truth", out)
         self.create_subscription(MotorDuty, "motor/duty", self.on_duty, qos)
         self.create_service(ResetSim, "rhex_sim/reset", self.on_reset)
         if self.follower_window > 0.0:
@@ -202,14 +203,14 @@ class RhexSimNode(Node):
         due = int(round((self.now_s() - self.sim.time) / self.period))   # whole periods the physics is behind
         if due <= 0:
             return
-        cap = max(1, int(round(self.max_catch_up / self.period)))
-        if due > cap:
-            self._t0_ns += int(round((due - cap) * self.period * 1e9))
-            self.diag.count("lost_periods", due - cap)
+        steps = min(due, max(1, int(round(self.max_catch_up / self.period))))
+        if due > steps:
+            self._t0_ns += int(round((due - steps) * self.period * 1e9))
+            self.diag.count("lost_periods", due - steps)
         if due > 1:
             self.diag.count("late_ticks", due - 1)
-        for k in range(min(due, cap)):
-            self.advance(publish=k == min(due, cap) - 1)
+        for k in range(steps):
+            self.advance(publish=k == steps - 1)
 
     # -- physics -------------------------------------------------------------------
     def advance(self, publish: bool = True):

@@ -19,10 +19,14 @@ class TrialError(RuntimeError):
     """The trial could not run (as opposed to: it ran and the robot did not flip)."""
 
 
+def executable(name: str) -> str:
+    """Path of an installed rhex_flip executable (PREFIX/lib/rhex_flip/NAME, what `ros2 run` starts)."""
+    return str(Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / name)
+
+
 def node_commands(files: list[str]) -> dict[str, list[str]]:
     """Command line of each node of the graph, with the parameter files `files`."""
-    lib = Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip"
-    return {name: [str(lib / name), *ros_args(files)] for name in NODES}
+    return {name: [executable(name), *ros_args(files)] for name in NODES}
 
 
 def start_process(name: str, command: list[str], log_dir: Path, append: bool = False,
