@@ -139,13 +139,16 @@ def _table(cls) -> tuple:
 
 def _kind(f) -> str:
     t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+    if t.startswith(("tuple[int", "list[int")):
+        return "int_list"
     if t.startswith(("tuple", "list")):
         return "vector"
     return {"bool": "bool", "int": "int", "str": "str"}.get(t, "float")
 
 
 def kind(cls, field_name: str) -> str:
-    """'bool', 'int', 'float', 'str' or 'vector': the field's type from its annotation."""
+    """'bool', 'int', 'float', 'str', 'vector' (size numbers) or 'int_list' (any number of integers): the
+    field's type from its annotation."""
     return next(k for name, _, k in _table(cls) if name == field_name)
 
 
@@ -182,6 +185,10 @@ def _check_value(s: Spec, k: str, name: str, value):
             what = f" ({s.items})" if s.items else ""
             raise ParameterError(f"parameter '{name}' = {value!r} must be a list of {s.size} numbers{what}")
         return tuple(check(f"{name}[{i}]", v, lo, hi, **rng) for i, v in enumerate(value))
+    if k == "int_list":
+        if not isinstance(value, (list, tuple, np.ndarray)):
+            raise ParameterError(f"parameter '{name}' = {value!r} must be a list of integers")
+        return tuple(_check_value(s, "int", f"{name}[{i}]", v) for i, v in enumerate(value))
     v = check(name, value, lo, hi, **rng)
     if k == "int":
         if v != int(v):

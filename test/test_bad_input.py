@@ -341,7 +341,7 @@ def test_every_node_rejects_an_out_of_range_run_time_parameter_and_keeps_the_old
         assert h.node.get_parameter(name).value == before
 
 
-def test_a_late_sample_mid_flip_gives_zero_torque_and_the_flip_goes_on_until_the_stale_timeout():
+def test_a_late_sample_gives_zero_torque_and_the_attempt_goes_on_until_the_stale_limit():
     from rhex_flip.nodes.clock_utils import stamp_ns
     from rhex_flip.nodes.thrust_optimizer import _PendingGoal
     with Harness(ThrustOptimizerNode) as h:
@@ -364,6 +364,10 @@ def test_a_late_sample_mid_flip_gives_zero_torque_and_the_flip_goes_on_until_the
         assert not node.machine.done
         for k in range(6, 10):
             sample(k)
-        for k in range(10, 40):                         # stale for 60 ms: longer than FlipConfig.stale_timeout
+        for k in range(10, 40):                         # stale for 60 ms: over FlipConfig.stale_timeout, but
+            sample(k, age=1.0)                          # before the thrust (posing) the limit is pose_timeout
+        assert node.machine.phase == Phase.POSE_I
+        limit = node.flip_cfg.pose_timeout
+        for k in range(40, 10 + round(limit / 0.002) + 2):
             sample(k, age=1.0)
-        assert node.machine.phase == Phase.ABORTED and "stale" in node.machine.result().message
+        assert node.machine.phase == Phase.ABORTED and f"stale or invalid for over {limit} s" in node.machine.result().message

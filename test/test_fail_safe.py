@@ -85,9 +85,10 @@ def test_kill_option_is_validated(text, why):
         KillPlan.parse(text)
 
 
-def test_kill_needs_separate_processes(tmp_path):
-    with pytest.raises(TrialError, match="separate processes"):
-        run_trial(TrialOptions(single_process=True, kill="thrust_optimizer@THRUST_I", bag=str(tmp_path / "b")))
+@pytest.mark.parametrize("layout", [dict(single_process=True), dict(composed=True)], ids=["single", "composed"])
+def test_kill_needs_a_process_per_node(tmp_path, layout):
+    with pytest.raises(TrialError, match="a process per node"):
+        run_trial(TrialOptions(kill="thrust_optimizer@THRUST_I", bag=str(tmp_path / "b"), **layout))
 
 
 def _by_stamp(reader, topic):

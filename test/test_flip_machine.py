@@ -300,10 +300,63 @@ def test_a_flipped_machine_never_thrusts_a_robot_back_below_the_tip_over():
     assert len(pol.phases) == pushes
 
 
-def test_missed_cycles_abort_only_after_the_stale_timeout():
+def test_missed_cycles_abort_a_thrust_only_after_the_stale_timeout():
+    fm = started()
+    _, t = to_thrust(fm)
+    fm.missed(t + FlipConfig().stale_timeout - 0.002)   # a hiccup: rode out
+    assert fm.phase == Phase.THRUST_I
+    fm.missed(t + FlipConfig().stale_timeout + 0.002)
+    assert fm.phase == Phase.ABORTED and "stale" in fm.result().message
+
+
+def test_before_the_thrust_missed_cycles_abort_only_after_the_pose_timeout():
+    cfg = FlipConfig()
     fm = started()
     fm.step(meas(0.0, phi=np.zeros(6)))
-    fm.missed(0.002 + FlipConfig().stale_timeout - 0.004)   # a hiccup: rode out
-    assert not fm.done
-    fm.missed(0.0 + FlipConfig().stale_timeout + 0.002)
+    fm.missed(cfg.stale_timeout + 0.01)
+    fm.missed(cfg.pose_timeout - 0.002)
+    assert fm.phase == Phase.POSE_I
+    fm.missed(cfg.pose_timeout + 0.002)
+    assert fm.phase == Phase.ABORTED and f"for over {cfg.pose_timeout} s" in fm.result().message
+
+
+@pytest.mark.parametrize("phase", [Phase.POSE_I, Phase.POSE_II])
+def test_a_gap_before_the_thrust_restarts_the_pose_phase_and_the_flip_goes_on(phase):
+    cfg = FlipConfig()
+    pol = FakePolicy()
+    fm = started(pol)
+    phi = np.zeros(6) if phase == Phase.POSE_I else np.repeat(fm.a.pose_i, 2)
+    fm.step(meas(0.0, phi=phi))
+    assert fm.phase == phase
+    t = 0.0
+    while t < cfg.preload_time / 2:   # partway into the phase, sample by sample
+        t += 0.002
+        fm.step(meas(t, phi=phi))
+    t_gap = t + cfg.stale_timeout + 0.03
+    fm.step(meas(t_gap, phi=phi))
+    assert fm.phase == phase and fm.a.t_phase == t_gap and fm.a.posing_gaps == 1
+    if phase == Phase.POSE_II:   # the preload is timed anew from the gap, then the thrust starts
+        fm.step(meas(t_gap + cfg.preload_time - 0.002, phi=phi))
+        assert fm.phase == Phase.POSE_II
+        fm.step(meas(t_gap + cfg.preload_time + 0.002, phi=phi))
+        assert fm.phase == Phase.THRUST_I and pol.begun == [Phase.THRUST_I]
+
+
+def test_gaps_before_the_thrust_beyond_their_count_abort():
+    cfg = FlipConfig()
+    fm = started()
+    t = 0.0
+    for _ in range(cfg.posing_gaps):
+        fm.step(meas(t, phi=np.zeros(6)))
+        t += cfg.stale_timeout + 0.01
+    fm.step(meas(t, phi=np.zeros(6)))
+    assert fm.phase == Phase.POSE_I
+    fm.step(meas(t + cfg.stale_timeout + 0.01, phi=np.zeros(6)))
+    assert fm.phase == Phase.ABORTED and "stale" in fm.result().message
+
+
+def test_time_going_back_before_the_thrust_aborts():
+    fm = started()
+    fm.step(meas(0.1, phi=np.zeros(6)))
+    fm.step(meas(0.09, phi=np.zeros(6)))
     assert fm.phase == Phase.ABORTED and "stale" in fm.result().message

@@ -232,3 +232,61 @@ def test_a_real_time_trial_counts_its_time_from_its_first_sample_on_the_wall_clo
             assert client.t == pytest.approx(dt, abs=1e-9)
         assert client.get_clock().now().nanoseconds >= wall_ns - 10**9
         client.destroy_node()
+
+
+def _real_time_trial(tmp_path, *args):
+    """flip_trial --realtime (installed) with args; its JSON summary, the wall-clock window it ran in, the bag's
+    /imu/data_raw, /joint_states and /rhex/hip_torque as (log time, stamp) arrays [s]."""
+    t0 = time.time()
+    out = subprocess.run([flip_trial_exe(), "--realtime", "--no-report", "--json", "--bag", str(tmp_path / "rt"),
+                          *args], capture_output=True, text=True, timeout=300)
+    t1 = time.time()
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    topics = {}
+    with AnyReader([Path(summary["bag"])]) as reader:
+        for topic in ("/imu/data_raw", "/joint_states", "/rhex/hip_torque"):
+            conns = [c for c in reader.connections if c.topic == topic]
+            rows = [(t * 1e-9, reader.deserialize(raw, c.msgtype).header.stamp) for c, t, raw in reader.messages(conns)]
+            topics[topic] = np.array([(log, s.sec + s.nanosec * 1e-9) for log, s in rows])
+    return summary, (t0, t1), topics, out.stderr
+
+
+def _check_real_time_bag(window, topics, published_share):
+    """Log times on the wall clock, inside the run; stamps too; of the samples the simulator published (the
+    union of its two sensor streams) at most 5 % missing from either stream (a recorder that lags the
+    publishers' 0.2 s history loses the oldest: here 0 in 9 of 10 runs, 8 of 3168 in one, 4 % once); late ticks
+    skip a sample."""
+    t0, t1 = window
+    for topic, rows in topics.items():
+        log, stamp = rows[:, 0], rows[:, 1]
+        assert t0 < log.min() and log.max() < t1, topic          # real log times (they were 0)
+        assert t0 < stamp.min() and stamp.max() < t1, topic      # stamped on the wall clock
+        assert np.all(np.diff(log) >= 0) and np.all(np.diff(stamp) > 0), topic
+    imu, joints = (set(np.round(topics[t][:, 1] * 1e6).astype(np.int64)) for t in ("/imu/data_raw", "/joint_states"))
+    published = imu | joints                                     # [us] stamps: the same sample's in both
+    assert len(published - imu) <= 0.05 * len(published) and len(published - joints) <= 0.05 * len(published)
+    periods = round((max(published) - min(published)) * 1e-6 / 0.002) + 1
+    assert len(published) >= published_share * periods, (len(published), periods)
+
+
+def test_a_real_time_trial_of_the_robots_set_up_flips_and_records_on_the_wall_clock(tmp_path):
+    """The real-time default: rhex_sim + flip_controller under SCHED_FIFO 50 (10/10 flips here, README). Without
+    FIFO (no CAP_SYS_NICE) the trial must still run and record; its outcome then is not judged."""
+    from rhex_flip.nodes.scheduling import fifo_allowed
+    summary, window, topics, stderr = _real_time_trial(tmp_path, "--seed", "3")
+    assert "rhex_sim + flip_controller" in stderr
+    _check_real_time_bag(window, topics, 0.9 if fifo_allowed() else 0.5)
+    if fifo_allowed():
+        assert "SCHED_FIFO 50" in stderr
+        assert summary["success"] and summary["thrusts"] == 1, summary["message"]
+        assert summary["tail_lift_max"] < 0.01
+
+
+def test_a_real_time_trial_in_one_process_runs_and_records_on_the_wall_clock(tmp_path):
+    """One process, one thread for the five nodes, the trial's client and its recorder: it runs and records
+    (it flipped 1 of 3 here: the thread needs about 3 ms per 2 ms period, README)."""
+    summary, window, topics, stderr = _real_time_trial(tmp_path, "--single-process", "--seed", "3")
+    assert "one process" in stderr
+    assert summary["thrusts"] >= 1 and summary["message"], summary
+    _check_real_time_bag(window, topics, 0.3)

@@ -13,6 +13,10 @@ of its duty here minus its stamp (both the system clock). After 1 s a
 SelfRight goal is sent (retried until accepted), so the run holds a flip:
 the LP cycles are in the figures, the rest is the robot standing.
 
+--realtime-priority N and --pin give the node processes the executables'
+realtime_priority and cpu_affinity (nodes/scheduling.py), to measure each
+against the default scheduler in the same session.
+
 Printed per set-up: latency p50 / p99 / max over all answered samples and
 over the flip (goal to result), missed periods (IMU samples that no duty
 answered, plus the simulator's late ticks), and CPU per process from
@@ -52,6 +56,7 @@ from std_srvs.srv import Trigger
 from rhex_flip import suite
 from rhex_flip.nodes.base import make_executor, spin
 from rhex_flip.nodes.clock_utils import stamp_ns
+from rhex_flip.nodes.scheduling import SchedulingSettings, scheduled
 from rhex_flip.trial.graph import InProcessGraph, graph_parameters, parameter_files
 from rhex_flip.trial.processes import executable, node_commands, start_processes, stop_processes
 from rhex_flip_msgs.action import SelfRight
@@ -178,15 +183,36 @@ def _percentiles(values) -> dict:
             "max": float(np.max(values))}
 
 
-def run_separate(duration: float, composed: bool = False) -> Result:
+def scheduling_overrides(priority: int, pin: bool) -> tuple[dict, str]:
+    """Per-node realtime_priority / cpu_affinity (rhex_sim on the first CPU, the controller nodes on the last),
+    and how the set-up's name says it."""
+    cpus = sorted(os.sched_getaffinity(0))
+    overrides, said = {}, []
+    for name in suite.NODES:
+        values = {}
+        if priority:
+            values["realtime_priority"] = priority
+        if pin:
+            values["cpu_affinity"] = [cpus[0] if name == "rhex_sim" else cpus[-1]]
+        if values:
+            overrides[name] = values
+    if priority:
+        said.append(f"SCHED_FIFO {priority}")
+    if pin:
+        said.append(f"rhex_sim on CPU {cpus[0]}, controller on CPU {cpus[-1]}")
+    return overrides, "".join(f", {x}" for x in said)
+
+
+def run_separate(duration: float, composed: bool = False, priority: int = 0, pin: bool = False) -> Result:
     """Five node processes or, composed, rhex_sim and flip_controller (the four controller nodes in one)."""
+    overrides, said = scheduling_overrides(priority, pin)
     with tempfile.TemporaryDirectory(prefix="rhex_bench_") as tmp:
-        doc = graph_parameters(clock_mode="realtime")
-        commands = node_commands(parameter_files("linoleum", doc, tmp))
-        if composed:
-            sim = commands["rhex_sim"]
-            commands = {"rhex_sim": sim, "flip_controller": [executable("flip_controller"), *sim[1:]]}
+        doc = graph_parameters(clock_mode="realtime", overrides=overrides)
+        commands = node_commands(parameter_files("linoleum", doc, tmp), composed)
         procs = start_processes(commands, Path(tmp))
+        # The bench timestamps each duty on receipt: with the nodes under SCHED_FIFO it runs one priority above
+        # them, so that it does not wait behind what it measures.
+        bench_scheduling = SchedulingSettings(min(priority + 1, 99) if priority else 0)
         try:
             context = rclpy.Context()
             rclpy.init(context=context)
@@ -195,8 +221,11 @@ def run_separate(duration: float, composed: bool = False) -> Result:
             executor.add_node(bench.node)
             pids = {n: p.pid for n, p in procs.items()}
             pids["bench (this process)"] = os.getpid()
-            res = _measure(executor, bench, duration, pids, "2 processes: rhex_sim + flip_controller" if composed
-                           else "5 processes")
+            with scheduled(bench_scheduling) as problems:
+                if problems:
+                    raise RuntimeError("; ".join(problems))
+                res = _measure(executor, bench, duration, pids, ("2 processes: rhex_sim + flip_controller" if composed
+                                                                 else "5 processes") + said)
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 raise RuntimeError(f"node process(es) exited: {', '.join(dead)}")
@@ -338,6 +367,11 @@ def main(argv=None) -> int:
     p.add_argument("--mode", choices=("both", "separate", "single", "composed", "floor"), default="both",
                    help="both: separate then single; composed: rhex_sim + flip_controller (2 processes); "
                         "floor: the five-process graph with nodes that compute nothing (the price of DDS)")
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                   help="the node processes' realtime_priority (SCHED_FIFO 1-99; default 0: off); separate and "
+                        "composed")
+    p.add_argument("--pin", action="store_true", help="cpu_affinity: rhex_sim on the first CPU, the controller "
+                                                      "process(es) on the last; separate and composed")
     p.add_argument("--json", action="store_true", help="also print the results as one JSON line, the last")
     p.add_argument("--floor-node", choices=tuple(FLOOR_NODES), help=argparse.SUPPRESS)
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
@@ -346,15 +380,21 @@ def main(argv=None) -> int:
     if args.duration < 1.0:
         print("latency_bench: --duration must be at least 1 s", file=sys.stderr)
         return 2
+    if not 0 <= args.realtime_priority <= 99:
+        print("latency_bench: --realtime-priority must be 0-99", file=sys.stderr)
+        return 2
+    if (args.realtime_priority or args.pin) and args.mode not in ("separate", "composed"):
+        print("latency_bench: --realtime-priority and --pin apply to --mode separate or composed", file=sys.stderr)
+        return 2
     results = []
     if args.mode in ("both", "separate"):
-        results.append(run_separate(args.duration))
+        results.append(run_separate(args.duration, priority=args.realtime_priority, pin=args.pin))
         print(report(results[-1]), flush=True)
     if args.mode in ("both", "single"):
         results.append(run_single(args.duration))
         print(report(results[-1]), flush=True)
     if args.mode == "composed":
-        results.append(run_separate(args.duration, composed=True))
+        results.append(run_separate(args.duration, composed=True, priority=args.realtime_priority, pin=args.pin))
         print(report(results[-1]), flush=True)
     if args.mode == "floor":
         results.append(run_floor(args.duration))

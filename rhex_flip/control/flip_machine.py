@@ -22,7 +22,7 @@ from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import RobotParams
 from rhex_flip.spec import param, validate
 
-from .flip_types import DONE_PHASES, THRUST_PHASES, Measurement, Phase, ThrustCommand, ThrustPolicy
+from .flip_types import DONE_PHASES, POSING_PHASES, THRUST_PHASES, Measurement, Phase, ThrustCommand, ThrustPolicy
 
 __all__ = ["AttemptResult", "DONE_PHASES", "FlipConfig", "FlipMachine", "Measurement", "Output", "Phase",
            "THRUST_PHASES", "ThrustCommand", "ThrustPolicy"]
@@ -83,9 +83,13 @@ class FlipConfig:
     min_apex_gain: float = param(0.005, "an apex no higher than the last one + this ends the attempt", "rad",
                                  0.0, 1.0, declared=False)
     abort_pitch: float = param(-0.35, "nose-down beyond this aborts", "rad", -math.pi, 0.0, declared=False)
-    stale_timeout: float = param(0.05, "a gap between measurements this long aborts the attempt", "s",
-                                 0.004, 1.0)
+    stale_timeout: float = param(0.05, "a gap between measurements this long aborts the attempt once it "
+                                 "thrusts; before, it restarts the pose phase", "s", 0.004, 1.0)
     #   ... as does one going back in time: torques computed from a stale state are not safe during a thrust.
+    #   Before the first thrust the body rests and the legs are servoed slowly: a gap (a scheduling hiccup
+    #   of a real-time process) costs the pose phase its clock, not the attempt.
+    posing_gaps: int = param(3, "gaps before the first thrust that restart the pose phase; one more aborts",
+                             "", 0, 100, declared=False)
 
     def __post_init__(self):
         validate(self)
@@ -126,6 +130,7 @@ class _Attempt:
     landing: bool = False             # after FLIPPED: past the tail end face, legs to the standing pose
     stalled_since: float | None = None  # [s] since when the thrust stalls (pitch rate ~0 or T(q) empty)
     no_contact: int = 0               # consecutive samples of a thrust with no leg touching
+    posing_gaps: int = 0              # gaps over stale_timeout before the first thrust (each restarted the phase)
 
 
 class FlipMachine:
@@ -161,10 +166,11 @@ class FlipMachine:
 
     def missed(self, t: float, why: str = "inputs stale or invalid") -> None:
         """A cycle at time t without a usable measurement: the attempt rides it out (its torque is zero) and
-        is aborted once none has come for stale_timeout."""
+        is aborted once none has come for stale_timeout (before the first thrust: for pose_timeout)."""
         last = self.a.t_last if self.a.t_last is not None else self.a.t_start
-        if self.phase not in DONE_PHASES and t - last > self.cfg.stale_timeout:
-            self.cancel(t, f"{why} for over {self.cfg.stale_timeout} s")
+        limit = self.cfg.pose_timeout if self.phase in POSING_PHASES else self.cfg.stale_timeout
+        if self.phase not in DONE_PHASES and t - last > limit:
+            self.cancel(t, f"{why} for over {limit} s")
 
     @property
     def done(self) -> bool:
@@ -190,8 +196,13 @@ class FlipMachine:
                 a.message = "non-finite measurement"
                 self._enter(Phase.ABORTED, m.t if math.isfinite(m.t) else a.t_phase)
             elif last is not None and not 0.0 <= m.t - last <= cfg.stale_timeout:
-                a.message = f"stale measurement: {m.t - last:.3f} s since the last (limit {cfg.stale_timeout} s)"
-                self._enter(Phase.ABORTED, m.t)
+                gap = f"stale measurement: {m.t - last:.3f} s since the last (limit {cfg.stale_timeout} s)"
+                if self.phase in POSING_PHASES and m.t > last and a.posing_gaps < cfg.posing_gaps:
+                    a.posing_gaps += 1
+                    self._enter(self.phase, m.t)   # the pose phase anew: its clock restarts
+                else:
+                    a.message = gap
+                    self._enter(Phase.ABORTED, m.t)
         if self.phase not in DONE_PHASES:
             a.max_pitch = max(a.max_pitch, m.pitch)
             if m.pitch >= self.tip_over_pitch + cfg.flip_margin:

@@ -34,6 +34,7 @@ class Phase(enum.IntEnum):
 
 THRUST_PHASES = (Phase.THRUST_I, Phase.THRUST_II, Phase.FALLBACK)
 DONE_PHASES = (Phase.IDLE, Phase.FLIPPED, Phase.ABORTED)
+POSING_PHASES = (Phase.START, Phase.POSE_I, Phase.POSE_II)   # before the first thrust: legs servoed, body at rest
 
 
 @dataclass

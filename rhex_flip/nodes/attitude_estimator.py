@@ -15,7 +15,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from rhex_flip.control.attitude import AttitudeConfig, AttitudeEstimator
 from rhex_flip.model import kinematics as kin
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_scheduling, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
@@ -40,6 +40,7 @@ class AttitudeEstimatorNode(Node):
         """bus: the process's LocalBus when it shares the process with the other controller nodes."""
         super().__init__("attitude_estimator", **node_kwargs)
         self.robot = declare_robot(self)
+        self.scheduling = declare_scheduling(self)
         cfg = declare_config(self, AttitudeConfig, apply=self.apply_config,
                              takes_effect="applies at the next sample; the estimate is kept")
         self.gyro_noise = self.robot.gyro_noise_density   # for the published covariances (robot.yaml)

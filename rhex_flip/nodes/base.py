@@ -28,11 +28,13 @@ from rclpy.signals import SignalHandlerOptions
 
 from rhex_flip import spec
 from rhex_flip.model import params as P
+from rhex_flip.nodes import scheduling
 from rhex_flip.nodes.local_bus import LocalBus
 from rhex_flip.spec import ParameterError, param
 
 _TYPES = {"bool": Parameter.Type.BOOL, "int": Parameter.Type.INTEGER, "float": Parameter.Type.DOUBLE,
-          "str": Parameter.Type.STRING, "vector": Parameter.Type.DOUBLE_ARRAY}
+          "str": Parameter.Type.STRING, "vector": Parameter.Type.DOUBLE_ARRAY,
+          "int_list": Parameter.Type.INTEGER_ARRAY}
 _RANGE_LIMIT = 1e300  # a one-sided range's open end in the descriptor
 
 
@@ -54,10 +56,12 @@ def _descriptor(s: spec.Spec, k: str, read_only: bool, note: str = "") -> Parame
 
 
 def _from_ros(k: str, value):
-    return list(value) if k == "vector" and value is not None else value
+    return list(value) if k in ("vector", "int_list") and value is not None else value
 
 
 def _to_ros(k: str, value):
+    if k == "int_list":
+        return [int(v) for v in value]
     return [float(v) for v in value] if k == "vector" else value
 
 
@@ -113,7 +117,8 @@ def declare_config(node: Node, cls, prefix: str | None = None, defaults=None, re
         config = cls(**values)
     except ParameterError as exc:
         raise StartupError(str(exc)) from None
-    defaulted = [Parameter(name, value=_to_ros(k, getattr(config, f))) for f, _, k, name in table if f not in given]
+    defaulted = [Parameter(name, _TYPES[k], _to_ros(k, getattr(config, f))) for f, _, k, name in table
+                 if f not in given]
     for result in node.set_parameters(defaulted):
         if not result.successful:
             raise StartupError(f"cannot set a default of {cls.__name__}: {result.reason}")
@@ -139,6 +144,11 @@ def _apply_what_the_spec_allows(node: Node, config, names: dict, apply) -> None:
         reason = apply(new)
         return SetParametersResult(successful=not reason, reason=reason or "")
     node.add_on_set_parameters_callback(on_set)
+
+
+def declare_scheduling(node: Node) -> scheduling.SchedulingSettings:
+    """realtime_priority, cpu_affinity (read-only): main() applies them to the process the node runs in."""
+    return declare_config(node, scheduling.SchedulingSettings)
 
 
 def declare_robot(node: Node) -> P.RobotParams:
@@ -336,6 +346,23 @@ def usage(node_classes) -> str:
     return "\n".join(out)
 
 
+def _schedule(nodes) -> None:
+    """The process's real-time scheduling (each node's declare_scheduling), applied once the nodes, and with
+    them the middleware's threads, exist."""
+    try:
+        settings = scheduling.for_process([n.scheduling for n in nodes])
+    except ParameterError as exc:
+        raise StartupError(str(exc)) from None
+    if not (settings.realtime_priority or settings.cpus):
+        return
+    log = nodes[0].get_logger()
+    if scheduling.caveat(settings):
+        log.warning(scheduling.caveat(settings))
+    for problem in scheduling.apply(settings):
+        log.warning(f"cannot schedule as asked: {problem}")
+    log.info(f"scheduling: {scheduling.describe()}")
+
+
 def main_for_all(node_classes, args=None) -> int:
     """main() for one or several nodes in one process, on one EventsExecutor; several share a LocalBus (give
     them in chain order)."""
@@ -360,6 +387,11 @@ def main_for_all(node_classes, args=None) -> int:
                 print(f"[{node_class.__name__}] cannot start: {exc}", file=sys.stderr)
                 return 2
             executor.add_node(nodes[-1])
+        try:
+            _schedule(nodes)
+        except StartupError as exc:
+            print(f"[{names}] cannot start: {exc}", file=sys.stderr)
+            return 2
         spin(executor, stop.is_set)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

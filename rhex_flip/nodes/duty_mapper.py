@@ -21,7 +21,7 @@ from sensor_msgs.msg import BatteryState, JointState
 from rhex_flip.control.duty_map import DutyMapper
 from rclpy.clock import Clock, ClockType
 
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_scheduling, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
@@ -45,6 +45,7 @@ class DutyMapperNode(Node):
         """bus: the process's LocalBus when it shares the process with the other controller nodes."""
         super().__init__("duty_mapper", **node_kwargs)
         robot = declare_robot(self)
+        self.scheduling = declare_scheduling(self)
         timeout = declare_config(self, DutyMapperSettings, apply=self.apply_settings,
                                  takes_effect="applies at once").command_timeout
         self.mapper = DutyMapper(robot, command_timeout=timeout, state_timeout=timeout)

@@ -14,18 +14,20 @@ from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorSettings
 from rhex_flip.nodes.base import SensorQosSettings, SyncSettings
 from rhex_flip.nodes.duty_mapper import DutyMapperSettings
 from rhex_flip.nodes.rhex_sim import RhexSimSettings
+from rhex_flip.nodes.scheduling import SchedulingSettings
 from rhex_flip.nodes.thrust_optimizer import ThrustOptimizerSettings
 from rhex_flip.sim.faults import PlantFaults
 from rhex_flip.sim.sim_params import SimParams
 
 # node -> the configs it declares (declare_config), besides robot.* (every node) and surface.*
 NODE_CONFIGS = {
-    "attitude_estimator": (AttitudeEstimatorSettings, AttitudeConfig, SyncSettings, SensorQosSettings),
-    "toe_stiction_detector": (ContactConfig, SyncSettings, SensorQosSettings),
+    "attitude_estimator": (AttitudeEstimatorSettings, AttitudeConfig, SyncSettings, SensorQosSettings,
+                           SchedulingSettings),
+    "toe_stiction_detector": (ContactConfig, SyncSettings, SensorQosSettings, SchedulingSettings),
     "thrust_optimizer": (ThrustOptimizerSettings, FlipConfig, SweepConfig, MaxThrustConfig, StartGateConfig,
-                         SyncSettings, SensorQosSettings),
-    "duty_mapper": (DutyMapperSettings, SyncSettings, SensorQosSettings),
-    "rhex_sim": (RhexSimSettings, PlantFaults),
+                         SyncSettings, SensorQosSettings, SchedulingSettings),
+    "duty_mapper": (DutyMapperSettings, SyncSettings, SensorQosSettings, SchedulingSettings),
+    "rhex_sim": (RhexSimSettings, PlantFaults, SchedulingSettings),
 }
 SHARED = {"robot.*": (RobotParams, "config/robot.yaml; read-only; every node"),
           "surface.*": (SurfaceParams, "config/surfaces/NAME.yaml, all or none (default linoleum); read-only; "

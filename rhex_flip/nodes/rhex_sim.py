@@ -34,7 +34,7 @@ from std_srvs.srv import Trigger
 
 from rhex_flip import suite
 from rhex_flip.model.params import config_dir, read_ros_parameters
-from rhex_flip.nodes.base import (Diagnostics, StartupError, declare_config, declare_robot, declare_surface, main_for,
+from rhex_flip.nodes.base import (Diagnostics, StartupError, declare_config, declare_robot, declare_scheduling, declare_surface, main_for,
                                   stream_qos)
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.sim.duty_latch import DutyLatch
@@ -96,6 +96,7 @@ class RhexSimNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("rhex_sim", **node_kwargs)
         robot = declare_robot(self)
+        self.scheduling = declare_scheduling(self)
         surface = declare_surface(self)
         settings = declare_config(self, RhexSimSettings, defaults={"sim_params_file": str(config_dir() / "sim.yaml")})
         sim_params = declare_sim_params(self, settings.sim_params_file)

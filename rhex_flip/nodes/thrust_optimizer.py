@@ -23,7 +23,7 @@ from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.start_gate import StartGate, StartGateConfig
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_surface, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_scheduling, declare_surface, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
@@ -61,6 +61,7 @@ class ThrustOptimizerNode(Node):
         """bus: the process's LocalBus when it shares the process with the other controller nodes."""
         super().__init__("thrust_optimizer", **node_kwargs)
         self.robot = declare_robot(self)
+        self.scheduling = declare_scheduling(self)
         self.surface = declare_surface(self)
         between = "applies at the next goal; refused while a flip runs"
         self.goal = None

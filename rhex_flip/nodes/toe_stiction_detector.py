@@ -13,7 +13,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from rhex_flip.control.contact_state import ContactConfig, ToeContactDetector
-from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
+from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_scheduling, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
@@ -27,6 +27,7 @@ class ToeStictionDetectorNode(Node):
         """bus: the process's LocalBus when it shares the process with the other controller nodes."""
         super().__init__("toe_stiction_detector", **node_kwargs)
         self.robot = declare_robot(self)
+        self.scheduling = declare_scheduling(self)
         cfg = declare_config(self, ContactConfig, apply=self.apply_config,
                              takes_effect="applies at the next sample; the detector starts afresh")
         self.det = ToeContactDetector(self.robot, cfg)

@@ -1,7 +1,8 @@
 """flip_trial: one recorded, simulated self-righting trial, from the installed executables.
 
-Brings up rhex_sim and the four controller nodes (separate processes by
-default, --single-process in this one), records every topic of the suite to
+Brings up rhex_sim and the four controller nodes (--layout: a process per
+node by default; in real time rhex_sim + flip_controller, the robot's set-up,
+under SCHED_FIFO where allowed), records every topic of the suite to
 a rosbag2 bag (MCAP), sends the SelfRight goal, shows the phases as they
 come, writes the report figures and the animation into the bag's folder and
 prints a summary.
@@ -17,8 +18,15 @@ import signal
 import sys
 
 from rhex_flip.model.params import ParameterError, surface_path
+from rhex_flip.nodes.scheduling import fifo_allowed
 from rhex_flip.trial.report import write_report
 from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial
+
+
+LAYOUTS = ("per-node", "composed", "single")
+# Real-time trials on this project's 2-core machines flipped 10/10 as rhex_sim + flip_controller under
+# SCHED_FIFO 50, and 2/5 without it (README, "Latency"); lockstep needs neither.
+REALTIME_PRIORITY = 50
 
 
 def parse_args(argv):
@@ -29,7 +37,15 @@ def parse_args(argv):
     p.add_argument("--sim-params", help="sim-only YAML (section sim:, optional override:) for model-mismatch studies")
     p.add_argument("--bag", help="bag folder to create (default trials/<surface>_<controller>_s<seed>_<time>)")
     p.add_argument("--realtime", action="store_true", help="step on the wall clock (default: lockstep on sim time)")
-    p.add_argument("--single-process", action="store_true", help="run the five nodes in this process")
+    p.add_argument("--layout", choices=LAYOUTS,
+                   help="how the five nodes run: per-node (a process each), composed (rhex_sim and "
+                        "flip_controller, the four controller nodes in one process: the robot's set-up) or single "
+                        "(all in this process); default per-node in lockstep, composed in real time")
+    p.add_argument("--single-process", action="store_true", help="the same as --layout single")
+    p.add_argument("--realtime-priority", type=int, choices=range(0, 100), metavar="N",
+                   help="SCHED_FIFO priority 1-99 of the node processes (their realtime_priority; in one "
+                        f"process: of this process); 0: the default scheduler; default {REALTIME_PRIORITY} in "
+                        "real time, 0 in lockstep")
     p.add_argument("--max-thrusts", type=int, default=0, help="give up after this many thrusts (0: node default)")
     p.add_argument("--kill", metavar="NODE@PHASE[+RESTART_DELAY]",
                    help="fail-safe study (separate processes): SIGKILL a controller node when the flip first "
@@ -43,7 +59,15 @@ def parse_args(argv):
                         "id, discovery on this machine only, so that trials side by side and a running graph do "
                         "not talk to each other), 'ambient' (ROS_DOMAIN_ID as set, to watch with ros2 tools) or "
                         "a number 0-232")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if args.single_process:
+        if args.layout not in (None, "single"):
+            p.error(f"--single-process contradicts --layout {args.layout}")
+        args.layout = "single"
+    args.layout = args.layout or ("composed" if args.realtime else "per-node")
+    if args.realtime_priority is None:
+        args.realtime_priority = REALTIME_PRIORITY if args.realtime else 0
+    return args
 
 
 def _use_domain(choice: str) -> int | None:
@@ -81,19 +105,25 @@ def main(argv=None) -> int:
         stop["requested"] = True
         print("\nflip_trial: stopping (Ctrl-C again to abort at once); closing the bag", file=sys.stderr)
 
+    if args.realtime_priority and not fifo_allowed():
+        print(f"flip_trial: SCHED_FIFO {args.realtime_priority} is not allowed here (needs root or CAP_SYS_NICE): "
+              f"the nodes run on the default scheduler", file=sys.stderr)
+        args.realtime_priority = 0
     signal.signal(signal.SIGINT, on_sigint)
     signal.signal(signal.SIGTERM, on_sigint)
     opts = TrialOptions(surface=args.surface, controller=args.controller, seed=args.seed,
                         sim_params_file=args.sim_params, bag=args.bag, realtime=args.realtime,
-                        single_process=args.single_process, max_thrusts=args.max_thrusts, kill=args.kill)
+                        single_process=args.layout == "single", composed=args.layout == "composed",
+                        max_thrusts=args.max_thrusts, kill=args.kill, realtime_priority=args.realtime_priority)
 
     def progress(phase, max_pitch, thrusts, t):
         print(f"  t={t:6.3f} s  {phase:<10s} max pitch {max_pitch:5.2f} rad  thrusts {thrusts}", file=sys.stderr)
 
     print(f"flip_trial: {args.surface}, {args.controller}, seed {args.seed}, "
           f"{'real time' if args.realtime else 'lockstep'}, "
-          f"{'one process' if args.single_process else 'separate processes'}"
+          f"{dict(single='one process', composed='rhex_sim + flip_controller').get(args.layout, 'a process per node')}"
           + (f", kill {args.kill}" if args.kill else "")
+          + (f", SCHED_FIFO {args.realtime_priority}" if args.realtime_priority else "")
           + (f"; ROS domain {domain} (watch: ROS_DOMAIN_ID={domain} ros2 topic list)" if domain is not None else ""),
           file=sys.stderr)
     try:

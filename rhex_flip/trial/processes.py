@@ -24,9 +24,11 @@ def executable(name: str) -> str:
     return str(Path(get_package_prefix("rhex_flip")) / "lib" / "rhex_flip" / name)
 
 
-def node_commands(files: list[str]) -> dict[str, list[str]]:
-    """Command line of each node of the graph, with the parameter files `files`."""
-    return {name: [executable(name), *ros_args(files)] for name in NODES}
+def node_commands(files: list[str], composed: bool = False) -> dict[str, list[str]]:
+    """Command line of each process of the graph, with the parameter files `files`: one per node or, composed,
+    rhex_sim and flip_controller (the four controller nodes in one process: the robot's set-up)."""
+    names = ("rhex_sim", "flip_controller") if composed else NODES
+    return {name: [executable(name), *ros_args(files)] for name in names}
 
 
 def start_process(name: str, command: list[str], log_dir: Path, append: bool = False,

@@ -9,7 +9,9 @@ the bag recorder. Lockstep (default) runs on sim time and is deterministic.
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -27,6 +29,7 @@ from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.clock_utils import stamp_ns
+from rhex_flip.nodes.scheduling import SchedulingSettings, scheduled
 from rhex_flip.trial import metrics
 from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, parameter_files
 from rhex_flip.trial.kill_plan import CRASH_SAFE_TRANSPORT, KillPlan, Killer
@@ -47,7 +50,10 @@ class TrialOptions:
     bag: str | None = None               # bag folder; None: trials/<surface>_<controller>_s<seed>_<time>
     realtime: bool = False
     single_process: bool = False
+    composed: bool = False               # rhex_sim and flip_controller as two processes (the robot's set-up)
     max_thrusts: int = 0                 # 0: the optimizer's parameter
+    realtime_priority: int = 0           # SCHED_FIFO priority of the node processes (0: the default scheduler);
+    #   in one process: of the trial's own process, its client and recorder included
     rest_before_goal: float = 1.0        # [s] sim time at rest before the goal is sent
     sim_timeout: float = 12.0            # [s] of sim time after the goal before giving up
     wall_timeout: float = 300.0          # [s] of wall time for the whole trial
@@ -180,6 +186,9 @@ class _Client(Node):
 def _with_pause(opts: TrialOptions) -> dict:
     """Node overrides plus, in lockstep, the simulator's pause at the goal time."""
     out = {k: dict(v) for k, v in opts.overrides.items()}
+    if opts.realtime_priority:
+        for name in NODES:
+            out.setdefault(name, {}).setdefault("realtime_priority", opts.realtime_priority)
     if not opts.realtime:
         # pause for the goal; never run more than 0.1 s of sim time ahead of the recorder
         out.setdefault("rhex_sim", {}).update(pause_at=opts.rest_before_goal, follower_window=0.1)
@@ -203,22 +212,27 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
     bag.parent.mkdir(parents=True, exist_ok=True)
     clock_mode = "realtime" if opts.realtime else "lockstep"
     plan = KillPlan.parse(opts.kill) if opts.kill else None
-    if plan and opts.single_process:
-        raise TrialError("--kill needs separate processes (not --single-process)")
+    if plan and (opts.single_process or opts.composed):
+        raise TrialError("--kill needs a process per node (not --single-process or --composed)")
+    if opts.single_process and opts.composed:
+        raise TrialError("--single-process and --composed exclude each other")
     summary = TrialSummary(opts.surface, opts.controller, opts.seed, bag=str(bag))
     t_wall = time.monotonic()
     tmp = tempfile.TemporaryDirectory(prefix="rhex_trial_")
     graph, procs, context = None, {}, None
     killer = Killer(None, procs, {}, Path(tmp.name))
+    stack = contextlib.ExitStack()   # this process's scheduling, in one process
     try:
         if opts.single_process:
             graph = InProcessGraph(opts.surface, opts.controller, opts.seed, clock_mode, opts.sim_params_file,
                                    _with_pause(opts))
             context, executor = graph.context, graph.executor
+            for problem in stack.enter_context(scheduled(SchedulingSettings(opts.realtime_priority))):
+                print(f"flip_trial: cannot schedule as asked: {problem}", file=sys.stderr)
         else:
             doc = graph_parameters(opts.surface, opts.controller, opts.seed, clock_mode, opts.sim_params_file,
                                    _with_pause(opts))
-            commands = node_commands(parameter_files(opts.surface, doc, tmp.name))
+            commands = node_commands(parameter_files(opts.surface, doc, tmp.name), opts.composed)
             env = CRASH_SAFE_TRANSPORT if plan else None
             procs.update(start_processes(commands, Path(tmp.name), env))
             killer = Killer(plan, procs, commands, Path(tmp.name), env)
@@ -226,6 +240,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             rclpy.init(context=context)
             executor = make_executor(context)
         client = _Client(context, progress, opts.realtime)
+
         executor.add_node(client)
         with BagRecorder(client, bag) as recorder:
             _start_when_connected(client, executor, recorder, procs, t_wall, opts.wall_timeout)
@@ -235,6 +250,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         _fill_summary(summary, client, result, opts, killer)
         client.destroy_node()
     finally:
+        stack.close()
         if graph is not None:
             graph.close()
         elif context is not None:
