@@ -55,3 +55,14 @@ def test_a_robot_propped_on_its_front_legs_may_start():
     strict = StartGate(R, StartGateConfig(max_pitch=0.1))
     _feed(strict, 0.5, pitch=0.15)
     assert "at most 0.10" in strict.refusal()
+
+
+@pytest.mark.parametrize("pitch, up_z, on_back", [(0.0, -1.0, True), (0.0, 1.0, False), (0.0, -0.5, False),
+                                                  (math.pi, 1.0, False), (math.nan, -1.0, False)],
+                         ids=["on its back", "upright", "on its side", "flipped", "no estimate"])
+def test_on_back_and_at_rest_are_what_auto_right_reads(pitch, up_z, on_back):
+    gate = StartGate(R)
+    assert not gate.on_back() and not gate.at_rest()
+    _feed(gate, 0.5, pitch=pitch, up_z=up_z)
+    assert gate.on_back() is on_back and gate.at_rest()
+    assert (gate.refusal() == "") is on_back

@@ -64,13 +64,21 @@ class StartGate:
         elif self.rest_since is None:
             self.rest_since = t
 
+    def on_back(self) -> bool:
+        """Lying on its back: upside down and flat enough (False before any estimate, or on NaN)."""
+        return self.seen and self.up_z <= self.cfg.max_up_z and abs(self.pitch) <= self.max_pitch
+
+    def at_rest(self) -> bool:
+        """The low-passed pitch rate has stayed below rest_rate for rest_time."""
+        return self.rest_since is not None and self.t - self.rest_since >= self.cfg.rest_time
+
     def refusal(self) -> str:
         c = self.cfg
         if not self.seen:
             return "no sensor data yet"
-        if not (self.up_z <= c.max_up_z and abs(self.pitch) <= self.max_pitch):  # NaN: refused
+        if not self.on_back():
             return (f"not lying on its back (pitch {self.pitch:.2f} rad, at most {self.max_pitch:.2f}; "
                     f"body z up-component {self.up_z:.2f}, at most {c.max_up_z})")
-        if self.rest_since is None or self.t - self.rest_since < c.rest_time:
+        if not self.at_rest():
             return "not at rest"
         return ""

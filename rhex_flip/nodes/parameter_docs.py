@@ -4,6 +4,7 @@
 """
 from rhex_flip import spec
 from rhex_flip.control.attitude import AttitudeConfig
+from rhex_flip.control.auto_right import AutoRightConfig
 from rhex_flip.control.contact_state import ContactConfig
 from rhex_flip.control.flip_machine import FlipConfig
 from rhex_flip.control.max_thrust import MaxThrustConfig
@@ -25,7 +26,7 @@ NODE_CONFIGS = {
                            SchedulingSettings),
     "toe_stiction_detector": (ContactConfig, SyncSettings, SensorQosSettings, SchedulingSettings),
     "thrust_optimizer": (ThrustOptimizerSettings, FlipConfig, SweepConfig, MaxThrustConfig, StartGateConfig,
-                         SyncSettings, SensorQosSettings, SchedulingSettings),
+                         AutoRightConfig, SyncSettings, SensorQosSettings, SchedulingSettings),
     "duty_mapper": (DutyMapperSettings, SyncSettings, SensorQosSettings, SchedulingSettings),
     "rhex_sim": (RhexSimSettings, PlantFaults, SchedulingSettings),
 }

@@ -17,6 +17,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState, JointState
 
+from rhex_flip.control.auto_right import AutoRight, AutoRightConfig
 from rhex_flip.control.controller import CONTROLLERS, make_machine
 from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase
 from rhex_flip.control.max_thrust import MaxThrustConfig
@@ -94,6 +95,9 @@ class ThrustOptimizerNode(Node):
         self.gate_cfg = declare_config(self, StartGateConfig, apply=self.apply_gate,
                                        takes_effect="applies at once; the rest is timed anew")
         self.gate = StartGate(self.robot, self.gate_cfg)
+        self.auto = AutoRight(declare_config(self, AutoRightConfig, apply=self.apply_auto,
+                                             takes_effect="applies at once"))
+        self.autonomous = False   # the running attempt was started by auto_right, not by a goal
         self._fb_phase, self._fb_count = None, 0
         self._done_future = None
         self.action = ActionServer(self, SelfRight, "self_right", execute_callback=self.execute,
@@ -110,6 +114,10 @@ class ThrustOptimizerNode(Node):
         if new.controller != self.controller and self.goal is not None:
             return "a flip is running: change the controller between goals"
         self.controller, self.input_timeout = new.controller, new.input_timeout
+        return ""
+
+    def apply_auto(self, new: AutoRightConfig) -> str:
+        self.auto.cfg = new
         return ""
 
     def apply_gate(self, new: StartGateConfig) -> str:
@@ -180,8 +188,10 @@ class ThrustOptimizerNode(Node):
         o = msgs["att"].orientation
         up_z = rotate((o.w, o.x, o.y, o.z), (0.0, 0.0, 1.0))[2]  # base_link z in the world
         self.gate.update(m.t, m.pitch, m.pitch_rate, up_z, NOMINAL_DT)
+        self.start_autonomously(m.t)
         out = self.machine.step(m)
         self.publish(stamp, out)
+        self.end_autonomous_attempt(m.t)
         self.diag.tick()
         if self.goal is not None:
             # feedback at every phase change and otherwise at FEEDBACK_EVERY-th samples (50 Hz): one more
@@ -221,7 +231,7 @@ class ThrustOptimizerNode(Node):
         self.answer.keep(stamp_ns(stamp), (self.pub_torque, msg))
         if self.pub_state.get_subscription_count():  # a publication less per cycle when nobody records it
             st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
-                           max_pitch=out.max_pitch, controller=self.running_controller)
+                           max_pitch=out.max_pitch, controller=self.running_controller, autonomous=self.autonomous)
             st.header.stamp = stamp
             self.pub_state.publish(st)
 
@@ -231,12 +241,40 @@ class ThrustOptimizerNode(Node):
         self.pub_torque.publish(msg)
         self.answer.keep(stamp_ns(stamp), (self.pub_torque, msg))
 
+    # -- autonomous self-righting (control/auto_right.py) ---------------------------------
+    def start_autonomously(self, t: float) -> None:
+        busy = self.goal is not None or self.autonomous
+        if self.auto.update(t, self.gate.on_back(), self.gate.at_rest(), busy):
+            self.running_controller = self.controller
+            self.machine = self.make_machine(self.controller)
+            self.t_goal = t
+            self.machine.start(t)
+            self.autonomous = True
+            self.get_logger().info(f"auto_right: on its back at rest for {self.auto.cfg.delay} s: flipping "
+                                   f"(attempt {self.auto.tried} of {self.auto.cfg.attempts})")
+            self.diag.count("autonomous_starts")
+
+    def end_autonomous_attempt(self, t: float) -> None:
+        if self.autonomous and self.goal is None and self.machine.done:
+            r = self.machine.result()
+            self.auto.ended(t, r.success)
+            self.autonomous = False
+            self.machine.release()
+            self.get_logger().info(f"auto_right: attempt ended: {r.message}")
+            if self.auto.exhausted:
+                self.get_logger().warn(f"auto_right: {self.auto.cfg.attempts} attempts did not right the robot: "
+                                       f"waiting for a goal, or for the robot off its back")
+
     # -- action --------------------------------------------------------------------
     def on_goal(self, goal: SelfRight.Goal):
         why = self.refusal(goal)
         if why:
             self.get_logger().warn(f"self_right goal refused: {why}")
             return GoalResponse.REJECT
+        if self.autonomous:   # the goal takes over the autonomous attempt under way (it asked for nothing else)
+            self.autonomous, self.t_goal = False, self.last.t
+            self.goal = _PendingGoal()
+            return GoalResponse.ACCEPT
         # Start now, before the acceptance is answered: the attempt begins at the
         # next sample whatever the executor's scheduling (reproducible in lockstep).
         self.running_controller = goal.controller or self.controller
@@ -249,6 +287,11 @@ class ThrustOptimizerNode(Node):
     def refusal(self, goal) -> str:
         if self.goal is not None:
             return "a flip is already running"
+        if self.autonomous:
+            if (goal.controller or self.running_controller) != self.running_controller or goal.max_thrusts:
+                return (f"an autonomous flip ({self.running_controller}) is running: a goal takes it over only as "
+                        f"it is (no other controller, max_thrusts 0)")
+            return ""
         if goal.controller and goal.controller not in CONTROLLERS:
             return f"unknown controller {goal.controller!r}"
         if goal.max_thrusts:
@@ -273,6 +316,7 @@ class ThrustOptimizerNode(Node):
         else:
             goal_handle.abort()
         self.goal = None
+        self.auto.ended(self.last.t if self.last else 0.0, r.success)
         self.machine.release()
         return res
 

@@ -46,6 +46,9 @@ def parse_args(argv):
                    help="SCHED_FIFO priority 1-99 of the node processes (their realtime_priority; in one "
                         f"process: of this process); 0: the default scheduler; default {REALTIME_PRIORITY} in "
                         "real time, 0 in lockstep")
+    p.add_argument("--autonomous", action="store_true",
+                   help="send no goal: thrust_optimizer's auto_right starts the flip once the robot has lain on "
+                        "its back at rest for auto_right_delay (2 s)")
     p.add_argument("--max-thrusts", type=int, default=0, help="give up after this many thrusts (0: node default)")
     p.add_argument("--kill", metavar="NODE@PHASE[+RESTART_DELAY]",
                    help="fail-safe study (separate processes): SIGKILL a controller node when the flip first "
@@ -114,7 +117,8 @@ def main(argv=None) -> int:
     opts = TrialOptions(surface=args.surface, controller=args.controller, seed=args.seed,
                         sim_params_file=args.sim_params, bag=args.bag, realtime=args.realtime,
                         single_process=args.layout == "single", composed=args.layout == "composed",
-                        max_thrusts=args.max_thrusts, kill=args.kill, realtime_priority=args.realtime_priority)
+                        max_thrusts=args.max_thrusts, kill=args.kill, realtime_priority=args.realtime_priority,
+                        autonomous=args.autonomous)
 
     def progress(phase, max_pitch, thrusts, t):
         print(f"  t={t:6.3f} s  {phase:<10s} max pitch {max_pitch:5.2f} rad  thrusts {thrusts}", file=sys.stderr)
@@ -123,6 +127,7 @@ def main(argv=None) -> int:
           f"{'real time' if args.realtime else 'lockstep'}, "
           f"{dict(single='one process', composed='rhex_sim + flip_controller').get(args.layout, 'a process per node')}"
           + (f", kill {args.kill}" if args.kill else "")
+          + (", autonomous (no goal)" if args.autonomous else "")
           + (f", SCHED_FIFO {args.realtime_priority}" if args.realtime_priority else "")
           + (f"; ROS domain {domain} (watch: ROS_DOMAIN_ID={domain} ros2 topic list)" if domain is not None else ""),
           file=sys.stderr)

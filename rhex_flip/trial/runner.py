@@ -52,6 +52,7 @@ class TrialOptions:
     single_process: bool = False
     composed: bool = False               # rhex_sim and flip_controller as two processes (the robot's set-up)
     max_thrusts: int = 0                 # 0: the optimizer's parameter
+    autonomous: bool = False             # send no goal: thrust_optimizer's auto_right starts the flip itself
     realtime_priority: int = 0           # SCHED_FIFO priority of the node processes (0: the default scheduler);
     #   in one process: of the trial's own process, its client and recorder included
     rest_before_goal: float = 1.0        # [s] sim time at rest before the goal is sent
@@ -116,6 +117,8 @@ class _Client(Node):
         self.states: dict[int, tuple] = {}   # stamp -> (phase, thrust count)
         self.models: dict[int, int] = {}     # stamp -> HipTorque.contact_model
         self.phase = Phase.IDLE
+        self.auto_start: float | None = None   # [s] the first sample of an autonomous attempt (auto_right)
+        self.auto_end: FlipState | None = None   # its last state (FLIPPED or ABORTED)
         self.peak_energy = -math.inf
         self.t = -math.inf
         self.create_subscription(BodyState, "rhex/ground_truth", self.on_truth, 100)
@@ -149,6 +152,11 @@ class _Client(Node):
     def on_state(self, m: FlipState):
         phase = Phase(m.phase)
         self.states[stamp_ns(m.header.stamp)] = (m.phase, m.thrust_count)
+        if m.autonomous:
+            if self.auto_start is None:
+                self.auto_start = self.trial_time(stamp_ns(m.header.stamp))
+            if phase in (Phase.FLIPPED, Phase.ABORTED) and self.auto_end is None:
+                self.auto_end = m
         if phase != self.phase:
             self.phase = phase
             if self.progress:
@@ -189,9 +197,13 @@ def _with_pause(opts: TrialOptions) -> dict:
     if opts.realtime_priority:
         for name in NODES:
             out.setdefault(name, {}).setdefault("realtime_priority", opts.realtime_priority)
+    if opts.autonomous:
+        out.setdefault("thrust_optimizer", {})["auto_right"] = True
     if not opts.realtime:
-        # pause for the goal; never run more than 0.1 s of sim time ahead of the recorder
-        out.setdefault("rhex_sim", {}).update(pause_at=opts.rest_before_goal, follower_window=0.1)
+        # pause for the goal (none: auto_right); never run more than 0.1 s of sim time ahead of the recorder
+        out.setdefault("rhex_sim", {}).update(follower_window=0.1)
+        if not opts.autonomous:
+            out["rhex_sim"].update(pause_at=opts.rest_before_goal)
         if opts.kill:
             # a dead node answers nothing: step on after 0.25 s of wall time per sample (until the duty
             # mapper's watchdog answers with zero duty) instead of the default 2 s
@@ -214,6 +226,8 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
     plan = KillPlan.parse(opts.kill) if opts.kill else None
     if plan and (opts.single_process or opts.composed):
         raise TrialError("--kill needs a process per node (not --single-process or --composed)")
+    if plan and opts.autonomous:
+        raise TrialError("--kill needs a goal to follow (not --autonomous)")
     if opts.single_process and opts.composed:
         raise TrialError("--single-process and --composed exclude each other")
     summary = TrialSummary(opts.surface, opts.controller, opts.seed, bag=str(bag))
@@ -324,7 +338,7 @@ class _Finished:
 
 def _drive(client: _Client, executor, opts: TrialOptions, killer: Killer, t_wall: float, stop):
     """Spin until the action result, a timeout or stop(); returns the result or None."""
-    goal = _Goal(client, executor, opts, killer)
+    goal = _Autonomous(client, opts) if opts.autonomous else _Goal(client, executor, opts, killer)
     t_seen, wall_seen = client.t, time.monotonic()
     while time.monotonic() - t_wall < opts.wall_timeout and not stop():
         executor.spin_once(timeout_sec=0.01)
@@ -349,6 +363,30 @@ def waited_on(client) -> str:
     if client.t_answered < t - 1e-9:
         return "toe_stiction_detector or thrust_optimizer (no rhex/hip_torque for the newest sample)"
     return "duty_mapper or rhex_sim (the newest sample was answered up to rhex/hip_torque)"
+
+
+class _Autonomous:
+    """No goal: wait for the attempt thrust_optimizer's auto_right starts, and its end (FLIPPED or ABORTED),
+    or sim_timeout after the delay it should have taken; the verdict is a SelfRight.Result as a goal's."""
+
+    def __init__(self, client: _Client, opts: TrialOptions):
+        self.client, self.opts = client, opts
+
+    def turn(self):
+        c, opts = self.client, self.opts
+        end = c.auto_end
+        if end is not None:
+            t_end = c.trial_time(stamp_ns(end.header.stamp))
+            flipped = end.phase == FlipState.FLIPPED
+            return _Finished(SelfRight.Result(
+                success=flipped, thrusts=end.thrust_count, max_pitch=end.max_pitch,
+                duration=t_end - c.auto_start, message=f"{'flipped' if flipped else 'aborted'} (auto_right)"))
+        if c.auto_start is None and c.t > opts.rest_before_goal + opts.sim_timeout:
+            raise TrialError(f"auto_right started no flip in {c.t:.1f} s of sim time (robot not at rest on its "
+                             f"back?)")
+        if c.auto_start is not None and c.t - c.auto_start > opts.sim_timeout:
+            return _Finished()
+        return _WAIT
 
 
 class _Goal:

@@ -20,3 +20,4 @@ string phase_name      # the constant's name, for humans and bag readers
 uint32 thrust_count    # thrust phases started so far in this attempt
 float64 max_pitch      # [rad] the largest pitch alpha (paper's convention) reached in this attempt
 string controller      # "model_based" or "open_loop"
+bool autonomous        # the attempt was started by auto_right (thrust_optimizer), not by a self_right goal
