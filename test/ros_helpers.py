@@ -14,6 +14,12 @@ def spin_until(executor, predicate, timeout=10.0, step=0.01):
     return predicate()
 
 
+def wait_for(executor, future, timeout=60.0):
+    """Spin until the future is done (an assertion error after timeout [s]); returns its result."""
+    assert spin_until(executor, future.done, timeout), f"no answer within {timeout} s"
+    return future.result()
+
+
 class RosContext:
     """An rclpy context for one test: init on enter, shutdown on exit."""
 

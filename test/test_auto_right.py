@@ -3,6 +3,7 @@ import pytest
 
 from rhex_flip.control.auto_right import AutoRight, AutoRightConfig
 from rhex_flip.spec import ParameterError
+from ros_helpers import spin_until, wait_for
 
 DT = 0.002
 ON = AutoRightConfig(enabled=True, delay=1.0, attempts=2)
@@ -102,20 +103,12 @@ def _graph(delay):
 
 
 def _wait(g, future, timeout=120.0):
-    import time
-    t0 = time.monotonic()
-    while not future.done() and time.monotonic() - t0 < timeout:
-        g.spin_once(0.01)
-    assert future.done()
-    return future.result()
+    return wait_for(g.executor, future, timeout)
 
 
 def _spin_until(g, states, done, timeout=300.0):
-    import time
-    t0 = time.monotonic()
-    while not (states and done(states[-1])) and time.monotonic() - t0 < timeout:
-        g.spin_once(0.01)
-    assert states and done(states[-1]), states[-1] if states else "no flip state"
+    assert spin_until(g.executor, lambda: bool(states) and done(states[-1]), timeout), \
+        states[-1] if states else "no flip state"
 
 
 def _t(state):

@@ -8,15 +8,11 @@ from std_srvs.srv import Trigger
 from rhex_flip.trial.graph import InProcessGraph
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import FlipState, HipTorque
+from ros_helpers import wait_for
 
 
 def wait(graph, future, timeout=60.0):
-    import time
-    t0 = time.monotonic()
-    while not future.done() and time.monotonic() - t0 < timeout:
-        graph.spin_once(0.01)
-    assert future.done()
-    return future.result()
+    return wait_for(graph.executor, future, timeout)
 
 
 def test_goal_refusal_second_goal_and_cancel_mid_thrust():
