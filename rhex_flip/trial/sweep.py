@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 from rhex_flip.model.params import ParameterError, load_surface
-from rhex_flip.trial import param_overrides
+from rhex_flip.trial import param_overrides, random_plants
 from rhex_flip.trial.sweep_scenarios import DEFAULT_SCENARIOS, FAULTS, PLANTS, Scenario
 from rhex_flip.trial.sweep_table import markdown, summarise, write_csv
 
@@ -51,6 +51,17 @@ def closed_loop_trial(surface: str, controller: str, seed: int, plant: str, sim_
     log = run_flip(robot, load_surface(surface), load_sim_params(sim_params), controller=controller, seed=seed,
                    t_max=1.0 + (sim_timeout or 12.0), plant=plant, **param_overrides.closed_loop_kwargs(params))
     return {**metrics.log_figures(robot, log), "wall_time": time.monotonic() - t0}
+
+
+def random_plant_file(surface: str, k: int, sim_params: str | None, bag: str) -> tuple[dict, str]:
+    """Randomised plant k on top of the sweep's sim params, as a file in the sweep's plants/ folder; returns
+    the draw and the file."""
+    from rhex_flip.model.params import load_robot
+    from rhex_flip.sim.sim_params import load_sim_params
+    plant = random_plants.draw(k, load_robot(), load_surface(surface))
+    path = Path(bag).parent.parent / "plants" / f"{Path(bag).name}.yaml"
+    random_plants.write(random_plants.sim_params(load_sim_params(sim_params), plant), path)
+    return plant, str(path)
 
 
 def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_timeout: float | None, log: str,
@@ -73,21 +84,25 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     end_with_parent()   # a killed flip_sweep leaves no worker sweeping on
 
     while (task := tasks.get()) is not None:
-        surface, controller, seed, bag, fault, plant, kind = task
-        record = {"scenario": Scenario(surface, controller, fault, plant).name, "surface": surface,
+        surface, controller, seed, bag, fault, plant, kind, random = task
+        record = {"scenario": Scenario(surface, controller, fault, plant, random).name, "surface": surface,
                   "controller": controller, "plant": plant, "trial": kind, "seed": seed, "worker": index,
                   "domain_id": domain_id, "sim_params": sim_params, "fault": fault,
                   "params": [p.text for p in params]}
         t0 = time.monotonic()
         try:
+            trial_sim_params = sim_params
+            if random:
+                record["plant_draw"], trial_sim_params = random_plant_file(surface, seed, sim_params, bag)
             if kind == "closed-loop":
-                record.update(closed_loop_trial(surface, controller, seed, plant, sim_params, sim_timeout, params))
+                record.update(closed_loop_trial(surface, controller, seed, plant, trial_sim_params, sim_timeout,
+                                                params))
             else:
                 overrides = param_overrides.ros_overrides(params)
                 if fault:
                     overrides.setdefault("rhex_sim", {}).update(FAULTS[fault])
                 opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True,
-                                    sim_params_file=sim_params, overrides=overrides)
+                                    sim_params_file=trial_sim_params, overrides=overrides)
                 if sim_timeout:
                     opts.sim_timeout = sim_timeout
                 record.update(run_trial(opts).as_dict())
@@ -144,16 +159,18 @@ def _outcome(r: dict) -> str:
 
 def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int = 2, domain_base: int | None = None,
               keep_bags: bool = False, sim_timeout: float | None = None, progress: Progress | None = None,
-              sim_params: str | None = None, trial: str = "ros", params=()) -> list[dict]:
+              sim_params: str | None = None, trial: str = "ros", params=(), random_seeds=()) -> list[dict]:
     """Run every (scenario, seed) trial in `jobs` spawned worker processes; returns the per-trial records.
+
+    random_seeds: the seeds (= plant draws) of ~random scenarios, if not `seeds`.
 
     trial: "ros" or "closed-loop"; model-plant scenarios always run closed-loop. params: ParamOverrides
     set in every trial."""
     out.mkdir(parents=True, exist_ok=True)
     bags = out / "bags"
     tasks = [(sc.surface, sc.controller, seed, str(bags / f"{_file_name(sc.name)}_s{seed}"), sc.fault, sc.plant,
-              "closed-loop" if sc.plant == "model" else trial)
-             for sc in scenarios for seed in seeds]
+              "closed-loop" if sc.plant == "model" else trial, sc.random)
+             for sc in scenarios for seed in (random_seeds if sc.random and random_seeds else seeds)]
     for task in tasks:
         if Path(bag := task[3]).exists():
             raise FileExistsError(f"{bag} exists already: choose another --out")
@@ -199,6 +216,12 @@ def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int 
     return records
 
 
+def _randomised(name: str) -> str:
+    """SURFACE[:C][@P][+F] -> the same with ~random before the fault."""
+    head, plus, fault = name.partition("+")
+    return f"{head}~random{plus}{fault}"
+
+
 def _file_name(name: str) -> str:
     return "".join(c if c.isalnum() or c in "._-" else "_" for c in name)
 
@@ -225,6 +248,10 @@ def parse_args(argv):
                         "(model-plant scenarios always)")
     p.add_argument("--faults", default="", help="comma-separated fault presets (" + ", ".join(FAULTS).replace("%", "%%") + "; 'none' "
                                                "for no fault) crossed with every scenario (default: no fault)")
+    p.add_argument("--randomize", type=int, default=0, metavar="N",
+                   help="beside each scenario, the same on N randomised plants (seeds 1..N = plant draws 1..N: "
+                        "mass +-10 %%, pitch inertia +-15 %%, leg stiffness +-30 %%, motor resistance +-20 %%, "
+                        "battery EMF 21-24.5 V, mu_t +-30 %%; the controller nominal), rows SCENARIO~random")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--out", help="output folder (default trials/sweep_<time>)")
     p.add_argument("--domain-base", type=int, help="ROS_DOMAIN_ID of worker 0; worker i uses base + i "
@@ -277,6 +304,10 @@ def main(argv=None) -> int:
             faults = [f.strip() for f in args.faults.split(",") if f.strip()]
             scenarios = [Scenario.parse(f"{sc.name}+{f}" if f != "none" else sc.name)
                          for sc in scenarios for f in faults]
+        if args.randomize < 0:
+            raise ValueError("--randomize must be >= 0")
+        if args.randomize:
+            scenarios = [x for sc in scenarios for x in (sc, Scenario.parse(_randomised(sc.name)))]
         seeds = parse_seeds(args)
         params = [param_overrides.ParamOverride.parse(t) for t in args.param]
         if args.trial == "closed-loop" or any(sc.plant == "model" for sc in scenarios):
@@ -293,14 +324,16 @@ def main(argv=None) -> int:
     if args.table_only:
         return table_only(Path(args.out) if args.out else None, scenarios)
     out = Path(args.out) if args.out else Path("trials") / time.strftime("sweep_%Y%m%d_%H%M%S")
-    total = len(scenarios) * len(seeds)
-    print(f"flip_sweep: {len(scenarios)} scenario(s) x {len(seeds)} seed(s) = {total} trials, "
+    random_seeds = list(range(1, args.randomize + 1))
+    total = sum(len(random_seeds) if sc.random and random_seeds else len(seeds) for sc in scenarios)
+    print(f"flip_sweep: {len(scenarios)} scenario(s) x {len(seeds)} seed(s)"
+          + (f" (random plants: {args.randomize})" if args.randomize else "") + f" = {total} trials, "
           f"{args.jobs} worker(s) -> {out}", file=sys.stderr)
     t0 = time.monotonic()
     try:
         records = run_sweep(scenarios, seeds, out, args.jobs, args.domain_base, args.keep_bags, args.sim_timeout,
                             Progress(total), str(Path(args.sim_params).resolve()) if args.sim_params else None,
-                            args.trial, params)
+                            args.trial, params, random_seeds)
     except (FileExistsError, RuntimeError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)
         return 2

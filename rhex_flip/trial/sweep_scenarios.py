@@ -1,9 +1,10 @@
-"""Sweep scenarios: SURFACE[:CONTROLLER][@PLANT][+FAULT], and the fault presets a scenario may name.
+"""Sweep scenarios: SURFACE[:CONTROLLER][@PLANT][~random][+FAULT], and the fault presets a scenario may name.
 
 SURFACE is a file of config/surfaces/; CONTROLLER model_based (default) or
 open_loop; PLANT mujoco (the simulated RHex, default) or model (the paper's
-rigid model, sim.model_plant, Sec. VI-D); FAULT one of FAULTS, rhex_sim
-fault.* parameters (mujoco plant only).
+rigid model, sim.model_plant, Sec. VI-D); ~random: seed k's trial runs on
+randomised plant k (trial.random_plants), the controller nominal; FAULT one
+of FAULTS, rhex_sim fault.* parameters (mujoco plant only).
 """
 from __future__ import annotations
 
@@ -34,16 +35,21 @@ class Scenario:
     controller: str = "model_based"
     fault: str = ""
     plant: str = "mujoco"
+    random: bool = False     # seed k's trial on randomised plant k
 
     @property
     def name(self) -> str:
         base = self.surface if self.controller == "model_based" else f"{self.surface}:{self.controller}"
         base = base if self.plant == "mujoco" else f"{base}@{self.plant}"
+        base = f"{base}~random" if self.random else base
         return f"{base}+{self.fault}" if self.fault else base
 
     @classmethod
     def parse(cls, text: str) -> "Scenario":
         head, _, fault = text.strip().partition("+")
+        head, tilde, random = head.partition("~")
+        if tilde and random != "random":
+            raise ValueError(f"scenario '{text}': after '~' only 'random' (randomised plants)")
         head, _, plant = head.partition("@")
         surface, _, controller = head.partition(":")
         controller, plant = controller or "model_based", plant or "mujoco"
@@ -56,5 +62,5 @@ class Scenario:
         if fault and plant == "model":
             raise ValueError(f"scenario '{text}': faults are rhex_sim parameters, for the mujoco plant only")
         load_surface(surface)  # ParameterError names the known surfaces
-        return cls(surface, controller, fault, plant)
+        return cls(surface, controller, fault, plant, bool(tilde))
 

@@ -9,7 +9,7 @@ from collections import Counter
 from pathlib import Path
 
 from rhex_flip.model.params import ParameterError, load_surface
-from rhex_flip.trial import metrics
+from rhex_flip.trial import metrics, random_plants
 from rhex_flip.trial.sweep_scenarios import FAULTS, Scenario
 
 TAIL_DOWN = metrics.TAIL_DOWN
@@ -181,9 +181,14 @@ def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs
         notes.append(f"Simulated plant with --sim-params {sim_params} (the controller keeps its surface values).")
     if params:
         notes.append("Parameters set in every trial: " + ", ".join(f"`{t}`" for t in params) + ".")
+    if any("~random" in r["scenario"] for r in rows):
+        ranges = ", ".join(f"{k} x{lo:g}-{hi:g}" for k, (lo, hi) in random_plants.PLANT_RANGES.items())
+        notes.append(f"~random: seed k on randomised plant k (rhex_flip.trial.random_plants: {ranges}, battery "
+                     f"EMF {random_plants.EMF_RANGE[0]:g}-{random_plants.EMF_RANGE[1]:g} V, uniform), the "
+                     f"controller nominal; each trial's plant is in trials.jsonl (plant_draw) and plants/.")
     used = [r["fault"] for r in rows if r.get("fault")]
     if used:
-        notes.append("Faults (rhex_sim parameters, rhex_flip.trial.sweep.FAULTS): "
+        notes.append("Faults (rhex_sim parameters, rhex_flip.trial.sweep_scenarios.FAULTS): "
                      + "; ".join(f"{f}: {FAULTS[f]}" for f in dict.fromkeys(used)) + ".")
     if wall is not None:
         notes.append(f"Wall time {wall:.0f} s with {jobs} worker process(es).")
