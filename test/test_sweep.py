@@ -225,3 +225,25 @@ def test_a_killed_sweep_leaves_no_worker_sweeping_on(tmp_path):
     for p in alive:
         os.kill(p, signal.SIGKILL)
     assert not alive, f"{len(alive)} of {len(left)} processes still running 5 s after the sweep was killed"
+
+
+def test_a_sweep_on_a_local_dask_cluster_gives_the_rows_of_the_local_pool(tmp_path):
+    """--cluster local: each trial a task on a 2-worker LocalCluster (a ROS trial on the simulated robot and a
+    closed-loop one on the model plant); the same records and rows as the local pool's, each worker on its own
+    ROS domain."""
+    def run(name, *extra):
+        out = tmp_path / name
+        assert sweep.main(["--seeds", "1", "--scenarios", "linoleum", "--plant", "mujoco,model", "--jobs", "2",
+                           "--out", str(out), *extra]) == 0
+        return out
+    pool, cluster = run("pool"), run("cluster", "--cluster", "local")
+    own = ("worker", "domain_id", "wall_time", "bag")
+    by_task = [{(r["scenario"], r["seed"]): {k: v for k, v in r.items() if k not in own} for r in records(out)}
+               for out in (pool, cluster)]
+    assert by_task[0] == by_task[1] and len(by_task[0]) == 2
+    assert len({r["domain_id"] for r in records(cluster)}) == len({r["worker"] for r in records(cluster)})
+
+    def rows(out):
+        return [{k: v for k, v in row.items() if k != "wall_time_mean"}
+                for row in csv.DictReader(io.StringIO((out / "sweep.csv").read_text()))]
+    assert rows(pool) == rows(cluster)

@@ -80,39 +80,44 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
     from rhex_flip.trial.processes import end_with_parent
-    from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial  # after the domain is set
     end_with_parent()   # a killed flip_sweep leaves no worker sweeping on
-
     while (task := tasks.get()) is not None:
-        surface, controller, seed, bag, fault, plant, kind, random = task
-        record = {"scenario": Scenario(surface, controller, fault, plant, random).name, "surface": surface,
-                  "controller": controller, "plant": plant, "trial": kind, "seed": seed, "worker": index,
-                  "domain_id": domain_id, "sim_params": sim_params, "fault": fault,
-                  "params": [p.text for p in params]}
-        t0 = time.monotonic()
-        try:
-            trial_sim_params = sim_params
-            if random:
-                record["plant_draw"], trial_sim_params = random_plant_file(surface, seed, sim_params, bag)
-            if kind == "closed-loop":
-                record.update(closed_loop_trial(surface, controller, seed, plant, trial_sim_params, sim_timeout,
-                                                params))
-            else:
-                overrides = param_overrides.ros_overrides(params)
-                if fault:
-                    overrides.setdefault("rhex_sim", {}).update(FAULTS[fault])
-                opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True,
-                                    sim_params_file=trial_sim_params, overrides=overrides)
-                if sim_timeout:
-                    opts.sim_timeout = sim_timeout
-                record.update(run_trial(opts).as_dict())
-            record["error"] = None
-        except (TrialError, Exception) as exc:  # one bad trial must not end the sweep
-            record.update(error=f"{type(exc).__name__}: {exc}", wall_time=time.monotonic() - t0)
-        if not keep_bags:
-            shutil.rmtree(bag, ignore_errors=True)
-            record["bag_deleted"] = True
-        results.put(record)
+        results.put(run_task(task, index, domain_id, keep_bags, sim_timeout, sim_params, params))
+
+
+def run_task(task: tuple, worker: int, domain_id: int, keep_bags: bool, sim_timeout: float | None,
+             sim_params: str | None = None, params=()) -> dict:
+    """One trial of the sweep (in a worker whose ROS_DOMAIN_ID is domain_id); its record, also on failure."""
+    from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial  # after the domain is set
+    surface, controller, seed, bag, fault, plant, kind, random = task
+    record = {"scenario": Scenario(surface, controller, fault, plant, random).name, "surface": surface,
+              "controller": controller, "plant": plant, "trial": kind, "seed": seed, "worker": worker,
+              "domain_id": domain_id, "sim_params": sim_params, "fault": fault,
+              "params": [p.text for p in params]}
+    t0 = time.monotonic()
+    try:
+        trial_sim_params = sim_params
+        if random:
+            record["plant_draw"], trial_sim_params = random_plant_file(surface, seed, sim_params, bag)
+        if kind == "closed-loop":
+            record.update(closed_loop_trial(surface, controller, seed, plant, trial_sim_params, sim_timeout,
+                                            params))
+        else:
+            overrides = param_overrides.ros_overrides(params)
+            if fault:
+                overrides.setdefault("rhex_sim", {}).update(FAULTS[fault])
+            opts = TrialOptions(surface=surface, controller=controller, seed=seed, bag=bag, single_process=True,
+                                sim_params_file=trial_sim_params, overrides=overrides)
+            if sim_timeout:
+                opts.sim_timeout = sim_timeout
+            record.update(run_trial(opts).as_dict())
+        record["error"] = None
+    except (TrialError, Exception) as exc:  # one bad trial must not end the sweep
+        record.update(error=f"{type(exc).__name__}: {exc}", wall_time=time.monotonic() - t0)
+    if not keep_bags:
+        shutil.rmtree(bag, ignore_errors=True)
+        record["bag_deleted"] = True
+    return record
 
 
 class Progress:
@@ -159,11 +164,12 @@ def _outcome(r: dict) -> str:
 
 def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int = 2, domain_base: int | None = None,
               keep_bags: bool = False, sim_timeout: float | None = None, progress: Progress | None = None,
-              sim_params: str | None = None, trial: str = "ros", params=(), random_seeds=()) -> list[dict]:
-    """Run every (scenario, seed) trial in `jobs` spawned worker processes; returns the per-trial records.
+              sim_params: str | None = None, trial: str = "ros", params=(), random_seeds=(),
+              cluster: str | None = None) -> list[dict]:
+    """Run every (scenario, seed) trial in `jobs` spawned worker processes or, with cluster (an address, or
+    "local" for a LocalCluster of `jobs` workers), as tasks on a Dask cluster; returns the per-trial records.
 
     random_seeds: the seeds (= plant draws) of ~random scenarios, if not `seeds`.
-
     trial: "ros" or "closed-loop"; model-plant scenarios always run closed-loop. params: ParamOverrides
     set in every trial."""
     out.mkdir(parents=True, exist_ok=True)
@@ -177,43 +183,57 @@ def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int 
     jobs = max(1, min(jobs, len(tasks)))
     if domain_base is None:
         domain_base = 1 + os.getpid() % (101 - jobs)
+    records = []
+    with (out / "trials.jsonl").open("w") as log:
+        def collect(r: dict):
+            records.append(r)
+            log.write(json.dumps(r) + "\n")
+            log.flush()
+            if progress:
+                progress.update(r)
+        trial_args = (keep_bags, sim_timeout, sim_params, tuple(params))
+        if cluster:
+            from rhex_flip.trial import sweep_cluster
+            sweep_cluster.run(tasks, cluster, jobs, domain_base, trial_args, collect)
+        else:
+            _run_pool(tasks, out / "logs", jobs, domain_base, trial_args, collect)
+    if not keep_bags and bags.is_dir() and not any(bags.iterdir()):
+        bags.rmdir()
+    return records
+
+
+def _run_pool(tasks, logs: Path, jobs: int, domain_base: int, trial_args: tuple, collect) -> None:
+    """The local worker pool: `jobs` spawned processes, worker i on ROS domain domain_base + i."""
     ctx = mp.get_context("spawn")
     task_q, result_q = ctx.Queue(), ctx.Queue()
     for t in tasks:
         task_q.put(t)
     for _ in range(jobs):
         task_q.put(None)
-    logs = out / "logs"
     logs.mkdir(exist_ok=True)
+    keep_bags, sim_timeout, sim_params, params = trial_args
     workers = [ctx.Process(target=_worker, args=(i, domain_base + i, task_q, result_q, keep_bags, sim_timeout,
-                                                 str(logs / f"worker_{i}.log"), sim_params, tuple(params)),
+                                                 str(logs / f"worker_{i}.log"), sim_params, params),
                            name=f"flip_sweep_worker_{i}", daemon=True) for i in range(jobs)]
     for w in workers:
         w.start()
-    records = []
-    with (out / "trials.jsonl").open("w") as log:
-        try:
-            while len(records) < len(tasks):
-                try:
-                    r = result_q.get(timeout=5.0)
-                except Exception:  # queue.Empty: check that the workers are still there
-                    if not any(w.is_alive() for w in workers) and result_q.empty():
-                        raise RuntimeError(f"all workers exited after {len(records)} of {len(tasks)} trials")
-                    continue
-                records.append(r)
-                log.write(json.dumps(r) + "\n")
-                log.flush()
-                if progress:
-                    progress.update(r)
-        finally:
-            for w in workers:
-                w.join(timeout=10.0)
-                if w.is_alive():
-                    w.terminate()
-                    w.join()
-    if not keep_bags and bags.is_dir() and not any(bags.iterdir()):
-        bags.rmdir()
-    return records
+    done = 0
+    try:
+        while done < len(tasks):
+            try:
+                r = result_q.get(timeout=5.0)
+            except Exception:  # queue.Empty: check that the workers are still there
+                if not any(w.is_alive() for w in workers) and result_q.empty():
+                    raise RuntimeError(f"all workers exited after {done} of {len(tasks)} trials")
+                continue
+            done += 1
+            collect(r)
+    finally:
+        for w in workers:
+            w.join(timeout=10.0)
+            if w.is_alive():
+                w.terminate()
+                w.join()
 
 
 def _randomised(name: str) -> str:
@@ -252,7 +272,12 @@ def parse_args(argv):
                    help="beside each scenario, the same on N randomised plants (seeds 1..N = plant draws 1..N: "
                         "mass +-10 %%, pitch inertia +-15 %%, leg stiffness +-30 %%, motor resistance +-20 %%, "
                         "battery EMF 21-24.5 V, mu_t +-30 %%; the controller nominal), rows SCENARIO~random")
-    p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2; with --cluster local: its "
+                                                       "workers)")
+    p.add_argument("--cluster", metavar="ADDRESS",
+                   help="run each trial as a task on a Dask distributed cluster: a scheduler address "
+                        "(tcp://host:8786; workers with one thread each) or 'local' (a LocalCluster of --jobs "
+                        "workers); each worker on its own ROS domain. Default: the local worker pool")
     p.add_argument("--out", help="output folder (default trials/sweep_<time>)")
     p.add_argument("--domain-base", type=int, help="ROS_DOMAIN_ID of worker 0; worker i uses base + i "
                                                    "(default derived from the process id)")
@@ -333,7 +358,7 @@ def main(argv=None) -> int:
     try:
         records = run_sweep(scenarios, seeds, out, args.jobs, args.domain_base, args.keep_bags, args.sim_timeout,
                             Progress(total), str(Path(args.sim_params).resolve()) if args.sim_params else None,
-                            args.trial, params, random_seeds)
+                            args.trial, params, random_seeds, args.cluster)
     except (FileExistsError, RuntimeError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)
         return 2
