@@ -20,6 +20,19 @@ def wait_for(executor, future, timeout=60.0):
     return future.result()
 
 
+def start_for_goals(graph, node, timeout=60.0):
+    """A self_right action client on `node` (in `graph`, an InProcessGraph), once the simulator's start
+    service and the action server are up; the simulator is then started. Returns the client."""
+    from rclpy.action import ActionClient
+    from rhex_flip_msgs.action import SelfRight
+    from std_srvs.srv import Trigger
+    client = ActionClient(node, SelfRight, "self_right")
+    start = node.create_client(Trigger, "rhex_sim/start")
+    assert spin_until(graph.executor, lambda: start.service_is_ready() and client.server_is_ready(), timeout)
+    wait_for(graph.executor, start.call_async(Trigger.Request()), timeout)
+    return client
+
+
 class RosContext:
     """An rclpy context for one test: init on enter, shutdown on exit."""
 

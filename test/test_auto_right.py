@@ -3,7 +3,7 @@ import pytest
 
 from rhex_flip.control.auto_right import AutoRight, AutoRightConfig
 from rhex_flip.spec import ParameterError
-from ros_helpers import spin_until, wait_for
+from ros_helpers import spin_until, start_for_goals, wait_for
 
 DT = 0.002
 ON = AutoRightConfig(enabled=True, delay=1.0, attempts=2)
@@ -83,10 +83,7 @@ def test_bad_settings_are_refused_naming_the_parameter(field, bad):
 
 def _graph(delay):
     import rclpy
-    from std_srvs.srv import Trigger
-    from rclpy.action import ActionClient
     from rhex_flip.trial.graph import InProcessGraph
-    from rhex_flip_msgs.action import SelfRight
     from rhex_flip_msgs.msg import FlipState
     g = InProcessGraph(surface="linoleum", overrides={"thrust_optimizer": {"auto_right": True,
                                                                             "auto_right_delay": delay}})
@@ -94,12 +91,7 @@ def _graph(delay):
     g.add_node(node)
     states = []
     node.create_subscription(FlipState, "rhex/flip_state", states.append, 1000)
-    client = ActionClient(node, SelfRight, "self_right")
-    start = node.create_client(Trigger, "rhex_sim/start")
-    while not (start.service_is_ready() and client.server_is_ready()):
-        g.spin_once(0.05)
-    _wait(g, start.call_async(Trigger.Request()))
-    return g, states, client
+    return g, states, start_for_goals(g, node)
 
 
 def _wait(g, future, timeout=120.0):

@@ -2,13 +2,11 @@
 import numpy as np
 import rclpy
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
-from std_srvs.srv import Trigger
 
 from rhex_flip.trial.graph import InProcessGraph
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import FlipState, HipTorque
-from ros_helpers import wait_for
+from ros_helpers import spin_until, start_for_goals, wait_for
 
 
 def wait(graph, future, timeout=60.0):
@@ -22,11 +20,7 @@ def test_goal_refusal_second_goal_and_cancel_mid_thrust():
         torques, states = [], []
         node.create_subscription(HipTorque, "rhex/hip_torque", torques.append, 100)
         node.create_subscription(FlipState, "rhex/flip_state", states.append, 100)
-        client = ActionClient(node, SelfRight, "self_right")
-        start = node.create_client(Trigger, "rhex_sim/start")
-        while not (start.service_is_ready() and client.server_is_ready()):
-            g.spin_once(0.05)
-        wait(g, start.call_async(Trigger.Request()))
+        client = start_for_goals(g, node)
         while not states:
             g.spin_once(0.01)
         # Just started: not yet at rest for 0.2 s -> refused.
@@ -64,13 +58,10 @@ def test_after_a_flip_and_a_reset_a_second_goal_flips_again():
     with InProcessGraph(surface="linoleum") as g:
         node = rclpy.create_node("action_test", context=g.context)
         g.add_node(node)
-        client = ActionClient(node, SelfRight, "self_right")
-        start = node.create_client(Trigger, "rhex_sim/start")
         reset = node.create_client(ResetSim, "rhex_sim/reset")
-        while not (start.service_is_ready() and reset.service_is_ready() and client.server_is_ready()):
-            g.spin_once(0.05)
+        client = start_for_goals(g, node)
+        assert spin_until(g.executor, reset.service_is_ready, 60.0)
         sim, est = g.nodes["rhex_sim"], g.nodes["attitude_estimator"].est
-        wait(g, start.call_async(Trigger.Request()))
         results = []
         for attempt in range(2):
             # at rest 0.2 s after the accelerometer settles (its 0.1 s steadiness filter forgets the reset's

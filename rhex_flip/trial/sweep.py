@@ -64,6 +64,13 @@ def random_plant_file(surface: str, k: int, sim_params: str | None, bag: str) ->
     return plant, str(path)
 
 
+def join_domain(domain_id: int) -> None:
+    """In a worker, before rclpy starts there: its own ROS domain, discovery on this machine only."""
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+
+
 def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_timeout: float | None, log: str,
             sim_params: str | None = None, params=()):
     """Worker process: its own ROS domain, then trials from `tasks` until None.
@@ -76,9 +83,7 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     os.close(fd)
     sys.stdout = os.fdopen(1, "w", buffering=1)
     sys.stderr = os.fdopen(2, "w", buffering=1)
-    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+    join_domain(domain_id)
     from rhex_flip.trial.processes import end_with_parent
     end_with_parent()   # a killed flip_sweep leaves no worker sweeping on
     while (task := tasks.get()) is not None:

@@ -16,11 +16,10 @@ MAX_DOMAIN = 101   # flip_sweep's domains are 0-101; tests use 110-229
 
 
 def _join_domain(domain_id: int, index: int) -> None:
-    """On a worker, before its first task: its own ROS domain, discovery on its machine only."""
-    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    """On a worker, before its first task: its own ROS domain (sweep.join_domain) and its index."""
+    from rhex_flip.trial.sweep import join_domain
+    join_domain(domain_id)
     os.environ["RHEX_SWEEP_WORKER"] = str(index)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
 
 
 def _task(task: tuple, trial_args: tuple) -> dict:
