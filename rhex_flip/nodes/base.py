@@ -356,8 +356,9 @@ def _schedule(nodes) -> None:
     if not (settings.realtime_priority or settings.cpus):
         return
     log = nodes[0].get_logger()
-    if scheduling.caveat(settings):
-        log.warning(scheduling.caveat(settings))
+    caveat = scheduling.caveat(settings)
+    if caveat:
+        log.warning(caveat)
     for problem in scheduling.apply(settings):
         log.warning(f"cannot schedule as asked: {problem}")
     log.info(f"scheduling: {scheduling.describe()}")

@@ -241,14 +241,18 @@ class ThrustOptimizerNode(Node):
         self.pub_torque.publish(msg)
         self.answer.keep(stamp_ns(stamp), (self.pub_torque, msg))
 
+    def begin_attempt(self, controller: str, t: float, max_thrusts: int | None = None) -> None:
+        """A new attempt at t, a goal's or auto_right's: a machine with the parameters as they are now."""
+        self.running_controller = controller
+        self.machine = self.make_machine(controller)
+        self.t_goal = t
+        self.machine.start(t, max_thrusts)
+
     # -- autonomous self-righting (control/auto_right.py) ---------------------------------
     def start_autonomously(self, t: float) -> None:
         busy = self.goal is not None or self.autonomous
         if self.auto.update(t, self.gate.on_back(), self.gate.at_rest(), busy):
-            self.running_controller = self.controller
-            self.machine = self.make_machine(self.controller)
-            self.t_goal = t
-            self.machine.start(t)
+            self.begin_attempt(self.controller, t)
             self.autonomous = True
             self.get_logger().info(f"auto_right: on its back at rest for {self.auto.cfg.delay} s: flipping "
                                    f"(attempt {self.auto.tried} of {self.auto.cfg.attempts})")
@@ -277,10 +281,7 @@ class ThrustOptimizerNode(Node):
             return GoalResponse.ACCEPT
         # Start now, before the acceptance is answered: the attempt begins at the
         # next sample whatever the executor's scheduling (reproducible in lockstep).
-        self.running_controller = goal.controller or self.controller
-        self.machine = self.make_machine(self.running_controller)   # with the parameters as they are now
-        self.t_goal = self.last.t
-        self.machine.start(self.t_goal, goal.max_thrusts or None)
+        self.begin_attempt(goal.controller or self.controller, self.last.t, goal.max_thrusts or None)
         self.goal = _PendingGoal()
         return GoalResponse.ACCEPT
 
