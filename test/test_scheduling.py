@@ -6,10 +6,12 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
-from rhex_flip.nodes.scheduling import SchedulingSettings, apply, caveat, fifo_allowed, for_process
+from rhex_flip.nodes.scheduling import (BUSY_WAITING_THREADS, SchedulingSettings, apply, caveat, fifo_allowed,
+                                        for_process)
 from rhex_flip.spec import ParameterError
 from rhex_flip.trial.processes import executable
 
@@ -94,9 +96,14 @@ def test_every_thread_of_the_process_is_scheduled_also_those_started_later():
 
 
 def _thread_scheduling(pid: int) -> set:
+    """The (policy, priority, CPUs) of the process's threads, FastDDS's busy-waiting writer thread apart (it
+    stays on the default scheduler: scheduling.BUSY_WAITING_THREADS)."""
     out = set()
     for tid in os.listdir(f"/proc/{pid}/task"):
         try:
+            if Path(f"/proc/{pid}/task/{tid}/comm").read_text().startswith(BUSY_WAITING_THREADS):
+                assert os.sched_getscheduler(int(tid)) == os.SCHED_OTHER
+                continue
             out.add((os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority,
                      tuple(sorted(os.sched_getaffinity(int(tid))))))
         except OSError:   # a thread that ended meanwhile
@@ -146,3 +153,28 @@ def test_without_the_parameters_an_installed_executable_keeps_the_default_schedu
         proc.terminate()
         out, _ = proc.communicate(timeout=30)
     assert "scheduling:" not in out
+
+
+def test_a_process_leaves_fifo_for_its_teardown_and_a_teardown_that_hangs_ends_it():
+    """base._teardown: every thread back on the default scheduler first (a FIFO middleware thread that
+    busy-waits in teardown starved the main thread, and the node outlived its killed trial at 95 % of a core);
+    a teardown still stuck after TEARDOWN_LIMIT ends the process (exit 3) instead of leaving it running."""
+    code = textwrap.dedent("""
+        import os, sys, threading, time
+        from rhex_flip.nodes import base
+        from rhex_flip.nodes.scheduling import SchedulingSettings, apply
+        base.TEARDOWN_LIMIT = 1.0
+        fifo = not apply(SchedulingSettings(realtime_priority=5))
+        class Stuck:
+            def destroy_node(self):
+                kinds = {os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")}
+                print(f"fifo={fifo} teardown_policies={sorted(kinds)}", flush=True)
+                time.sleep(60)
+        base._teardown([Stuck()])
+    """)
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 3 and time.monotonic() - t0 < 30, out
+    assert f"teardown_policies={[os.SCHED_OTHER]}" in out.stdout and "teardown took over 1.0 s" in out.stderr
+    if _can_use_fifo():
+        assert "fifo=True" in out.stdout

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import signal
 import sys
 import threading
@@ -397,8 +398,25 @@ def main_for_all(node_classes, args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        for node in nodes:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        _teardown(nodes)
     return 0
+
+
+TEARDOWN_LIMIT = 10.0   # [s] a teardown taking longer than this ends the process at once (exit code 3)
+
+
+def _teardown(nodes) -> None:
+    """Destroy the nodes and shut the context down, off the real-time scheduler and within TEARDOWN_LIMIT: a
+    process whose parent died (its trial killed) gets one SIGTERM and must end on it, not linger."""
+    scheduling.release()
+    def give_up():
+        print(f"teardown took over {TEARDOWN_LIMIT} s: exiting", file=sys.stderr, flush=True)
+        os._exit(3)
+    guard = threading.Timer(TEARDOWN_LIMIT, give_up)
+    guard.daemon = True
+    guard.start()
+    for node in nodes:
+        node.destroy_node()
+    if rclpy.ok():
+        rclpy.try_shutdown()
+    guard.cancel()

@@ -77,6 +77,21 @@ def caveat(settings: SchedulingSettings) -> str:
     return ""
 
 
+# FastDDS's asynchronous writer thread: it busy-waits once a shared-memory peer is gone (a trial process
+# killed; measured at 95 % of a core). Under SCHED_FIFO it never yields to the executor's thread of the same
+# priority, which then never runs again: the node stopped answering and outlived its trial. It stays on the
+# default scheduler (the executor's thread publishes; this thread only hands the samples on).
+BUSY_WAITING_THREADS = ("dds.asyn",)
+
+
+def _thread_name(pid: int, tid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/task/{tid}/comm") as f:
+            return f.read().strip()
+    except OSError:
+        return ""
+
+
 def _threads(pid: int) -> list[int]:
     try:
         return sorted(int(t) for t in os.listdir(f"/proc/{pid}/task"))
@@ -105,6 +120,8 @@ def apply(settings: SchedulingSettings, pid: int | None = None) -> list[str]:
     if settings.realtime_priority:
         param_ = os.sched_param(settings.realtime_priority)
         for tid in _threads(pid):
+            if _thread_name(pid, tid).startswith(BUSY_WAITING_THREADS):
+                continue
             try:
                 os.sched_setscheduler(tid, os.SCHED_FIFO, param_)
             except OSError as exc:
@@ -116,11 +133,15 @@ def apply(settings: SchedulingSettings, pid: int | None = None) -> list[str]:
 
 
 def describe(pid: int | None = None) -> str:
-    """The scheduling the process's threads have now, e.g. 'SCHED_FIFO 50 on CPUs [1] (12 threads)'."""
+    """The scheduling the process's threads have now, e.g. 'SCHED_FIFO 50 on CPUs [1] (12 threads)' (the
+    BUSY_WAITING_THREADS apart)."""
     pid = os.getpid() if pid is None else pid
     threads = _threads(pid)
-    kinds = set()
+    kinds, left = set(), 0
     for tid in threads:
+        if _thread_name(pid, tid).startswith(BUSY_WAITING_THREADS):
+            left += 1
+            continue
         try:
             policy, prio = os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
         except OSError:
@@ -128,8 +149,23 @@ def describe(pid: int | None = None) -> str:
         kinds.add(f"SCHED_FIFO {prio}" if policy == os.SCHED_FIFO else
                   "SCHED_OTHER" if policy == os.SCHED_OTHER else f"policy {policy} {prio}")
     cpus = sorted(os.sched_getaffinity(pid))
-    return f"{', '.join(sorted(kinds))} on CPUs {cpus} ({len(threads)} threads)"
+    aside = f"; {left} busy-waiting middleware thread(s) on the default scheduler" if left else ""
+    return f"{', '.join(sorted(kinds))} on CPUs {cpus} ({len(threads)} threads{aside})"
 
+
+
+def release(cpus: frozenset[int] | set[int] | None = None) -> None:
+    """Every thread of this process back on the default scheduler (and on `cpus`, if given).
+
+    Called before a FIFO process tears down: a middleware thread that busy-waits during teardown (FastDDS's
+    asynchronous writer, once a shared-memory peer was killed: measured at 95 % of a core) never yields to a
+    thread of its own FIFO priority, so the main thread that would end the process starved, and the process
+    outlived its trial, holding a CPU."""
+    for tid in _threads(os.getpid()):
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            if cpus:
+                os.sched_setaffinity(tid, cpus)
 
 
 @contextlib.contextmanager
@@ -141,7 +177,4 @@ def scheduled(settings: SchedulingSettings):
         yield apply(settings)
     finally:
         if settings.realtime_priority or settings.cpus:
-            for tid in _threads(os.getpid()):
-                with contextlib.suppress(OSError):
-                    os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
-                    os.sched_setaffinity(tid, cpus)
+            release(cpus)

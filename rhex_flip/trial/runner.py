@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -389,6 +390,10 @@ class _Autonomous:
         return _WAIT
 
 
+FINAL_STATUS = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
+RESULT_RETRY = 1.0   # [s] of wall time
+
+
 class _Goal:
     """The self_right goal through one drive: sent, refused and retried, accepted, answered, or lost
     with a killed thrust_optimizer and sent again once its restart answers.
@@ -400,6 +405,7 @@ class _Goal:
         self.client, self.executor, self.opts, self.killer = client, executor, opts, killer
         self.goal_future = self.result_future = None
         self.t_goal = self.next_try = None
+        self.handle, self.result_asked, self.result_retries = None, 0.0, 0
         self.lost = False  # the optimizer holding the goal was killed
 
     def turn(self):
@@ -439,10 +445,17 @@ class _Goal:
         return None
 
     def _await_result(self):
+        """The result; asked for again once the goal's status is final and no answer came within
+        RESULT_RETRY of wall time (a service response can be lost while the server's writer has not yet
+        matched the client's reader: measured in real time on a slower machine, the robot flipped, the status
+        said SUCCEEDED and the first answer never came)."""
         if self.result_future is None:
             return None
         if self.result_future.done():
             return _Finished(self.result_future.result().result)
+        if self.handle.status in FINAL_STATUS and time.monotonic() - self.result_asked > RESULT_RETRY:
+            self.result_future, self.result_asked = self.handle.get_result_async(), time.monotonic()
+            self.result_retries += 1
         if self.client.t - self.t_goal > self.opts.sim_timeout:
             return _Finished()
         return _WAIT
@@ -457,6 +470,7 @@ class _Goal:
         client, opts = self.client, self.opts
         handle = self.goal_future.result()
         if handle.accepted:
+            self.handle, self.result_asked = handle, time.monotonic()
             self.result_future, self.t_goal = handle.get_result_async(), client.t
             if not opts.realtime:
                 _call(client, self.executor, client.start, self.killer.procs)  # resume the paused simulator
