@@ -176,13 +176,16 @@ def test_a_stalled_lockstep_graph_names_the_node_it_waits_for():
     assert waited_on(at).startswith("duty_mapper or rhex_sim")
 
 
-def test_a_trial_whose_simulator_stops_ends_within_the_stall_timeout_and_names_it(tmp_path):
-    """rhex_sim frozen (SIGSTOP) mid-thrust: sim time stops; the trial ends stall_timeout later, not at the
-    300 s wall timeout, and names the end of the chain it waits on."""
+@pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "real time"])
+def test_a_trial_whose_simulator_stops_ends_within_the_stall_timeout_and_names_it(tmp_path, realtime):
+    """rhex_sim frozen (SIGSTOP; in lockstep mid-thrust, in real time at the first flip state): sim time stops;
+    the trial ends stall_timeout later, not at the 300 s wall timeout, and names the end of the chain it waits
+    on (in real time: the simulator)."""
     stopped = []
 
     def freeze_the_simulator(phase, *_):
-        if phase == "THRUST_I" and not stopped:
+        # real time: at once (a machine too slow for the real-time graph may never thrust)
+        if (realtime or phase == "THRUST_I") and not stopped:
             pids = subprocess.run(["pgrep", "-P", str(os.getpid()), "-f", "lib/rhex_flip/rhex_sim"],
                                   capture_output=True, text=True).stdout.split()
             assert len(pids) == 1, pids
@@ -191,8 +194,13 @@ def test_a_trial_whose_simulator_stops_ends_within_the_stall_timeout_and_names_i
 
     t0 = time.monotonic()
     try:
-        with pytest.raises(TrialError, match="sim time stopped .* waiting for duty_mapper or rhex_sim"):
-            run_trial(TrialOptions(bag=str(tmp_path / "stall"), stall_timeout=3.0), progress=freeze_the_simulator)
+        # lockstep: the sample's answer chain ends at the duty mapper and the simulator; or, stopped between
+        # publishing a sample's ground truth and its IMU message (seen once in CI), at the estimator
+        match = ("no sample from rhex_sim for 3 s" if realtime else
+                 "sim time stopped .* waiting for (duty_mapper or rhex_sim|attitude_estimator)")
+        with pytest.raises(TrialError, match=match):
+            run_trial(TrialOptions(bag=str(tmp_path / "stall"), stall_timeout=3.0, realtime=realtime),
+                      progress=freeze_the_simulator)
     finally:
         for pid in stopped:   # the trial's clean-up has SIGKILLed it, 5 s after its SIGINT went unheard
             with contextlib.suppress(ProcessLookupError):

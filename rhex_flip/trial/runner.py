@@ -69,8 +69,9 @@ class TrialOptions:
     kill: str | None = None
     after_kill: float = 1.0              # [s] sim time recorded after a kill without restart
     rejoin_timeout: float = 60.0         # [s] of wall time for a restarted thrust_optimizer to answer
-    stall_timeout: float = 10.0          # [s] of wall time without sim time advancing (lockstep) ends the trial:
-    #   the simulator steps on after its 2 s answer timeout, so only a stuck graph stays this long
+    stall_timeout: float = 10.0          # [s] of wall time without sim time advancing ends the trial: in
+    #   lockstep the simulator steps on after its 2 s answer timeout, in real time it steps on the wall clock,
+    #   so only a stuck graph stays this long (in real time it had waited out the 300 s wall timeout)
 
 
 @dataclass
@@ -348,7 +349,10 @@ def _drive(client: _Client, executor, opts: TrialOptions, killer: Killer, t_wall
             return verdict.result
         if client.t != t_seen:
             t_seen, wall_seen = client.t, time.monotonic()
-        elif not opts.realtime and time.monotonic() - wall_seen > opts.stall_timeout:
+        elif time.monotonic() - wall_seen > opts.stall_timeout:
+            if opts.realtime:   # the simulator steps on the wall clock: no sample for this long is a dead graph
+                raise TrialError(f"no sample from rhex_sim for {opts.stall_timeout:g} s of wall time after t = "
+                                 f"{client.t:.3f} s (node logs: logs/ in the bag folder)")
             raise TrialError(f"sim time stopped at t = {client.t:.3f} s for {opts.stall_timeout:g} s of wall "
                              f"time: waiting for {waited_on(client)} (node logs: logs/ in the bag folder)")
     return None
