@@ -144,9 +144,12 @@ def main(argv=None) -> int:
             out["animation"] = rep.get("animation", {}).get("gif")
         except Exception as exc:  # the trial ran; a report failure must not hide its outcome
             print(f"flip_trial: report failed: {exc}", file=sys.stderr)
-    verdict = "FLIPPED" if s.success else "did not flip"
-    print(f"{verdict}: {s.thrusts} thrust(s), max pitch {s.max_pitch:.3f} rad, "
-          f"flip time {s.flip_time if s.flip_time is None else round(s.flip_time, 3)} s, "
+    # A flip's max pitch is the truth's as FLIPPED came (~the threshold): its flip time is the measurement.
+    if s.success:
+        outcome = f"FLIPPED: {s.thrusts} thrust(s)" + ("" if s.flip_time is None else f" in {s.flip_time:.3f} s") + ", "
+    else:
+        outcome = f"did not flip: {s.thrusts} thrust(s), max pitch {s.max_pitch:.3f} rad, "
+    print(outcome
           + ("" if s.tail_lift_max is None else f"tail corner up {1000 * s.tail_lift_max:.1f} mm during the thrusts, ")
           + ("" if s.stick_delay is None else f"stuck-toe switch {1000 * s.stick_delay:+.0f} ms after the true stick, ")
           + s.message)

@@ -161,10 +161,12 @@ def _outcome(r: dict) -> str:
     head = f"{r['scenario']} s{r['seed']}: "
     if r.get("error"):
         return head + "ERROR " + r["error"].splitlines()[0][:80]
-    verdict = "flipped" if r["success"] else "no flip"
     tail = r.get("tail_lift_max")
     lift = "" if tail is None else f", tail up {1000 * tail:.0f} mm"
-    return head + f"{verdict}, {r['thrusts']} thrust(s), max pitch {r['max_pitch']:.2f} rad{lift}, {r['wall_time']:.1f} s"
+    if r["success"]:   # its max pitch is the truth's as FLIPPED came, ~the threshold: the flip time says more
+        flip = "" if r.get("flip_time") is None else f" in {r['flip_time']:.2f} s"
+        return head + f"flipped, {r['thrusts']} thrust(s){flip}{lift}, {r['wall_time']:.1f} s"
+    return head + f"no flip, {r['thrusts']} thrust(s), max pitch {r['max_pitch']:.2f} rad{lift}, {r['wall_time']:.1f} s"
 
 
 def run_sweep(scenarios: list[Scenario], seeds: list[int], out: Path, jobs: int = 2, domain_base: int | None = None,
