@@ -6,11 +6,10 @@ import subprocess
 import sys
 import textwrap
 import time
-from pathlib import Path
 
 import pytest
 
-from rhex_flip.nodes.scheduling import (BUSY_WAITING_THREADS, SchedulingSettings, apply, caveat, fifo_allowed,
+from rhex_flip.nodes.scheduling import (SchedulingSettings, apply, busy_waiting, caveat, fifo_allowed,
                                         for_process)
 from rhex_flip.spec import ParameterError
 from rhex_flip.trial.processes import executable
@@ -101,7 +100,7 @@ def _thread_scheduling(pid: int) -> set:
     out = set()
     for tid in os.listdir(f"/proc/{pid}/task"):
         try:
-            if Path(f"/proc/{pid}/task/{tid}/comm").read_text().startswith(BUSY_WAITING_THREADS):
+            if busy_waiting(pid, int(tid)):
                 assert os.sched_getscheduler(int(tid)) == os.SCHED_OTHER
                 continue
             out.add((os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority,

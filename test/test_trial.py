@@ -298,7 +298,7 @@ def _kept_real_time(bag: Path) -> bool:
 def test_a_real_time_trial_of_the_robots_set_up_flips_and_records_on_the_wall_clock(tmp_path):
     """The real-time default: rhex_sim + flip_controller under SCHED_FIFO 50 (10/10 flips, README). Where the
     loop kept 500 Hz under FIFO it must flip in one thrust with the tail down and the recorder lose at most
-    5 %; otherwise (no CAP_SYS_NICE, a slow or loaded machine) the trial must still end and record.""" 
+    5 %; otherwise (no CAP_SYS_NICE, a slow or loaded machine) the trial must still end and record."""
     from rhex_flip.nodes.scheduling import fifo_allowed
     summary, window, topics, stderr = _real_time_trial(tmp_path, "--seed", "3")
     assert "rhex_sim + flip_controller" in stderr

@@ -84,12 +84,13 @@ def caveat(settings: SchedulingSettings) -> str:
 BUSY_WAITING_THREADS = ("dds.asyn",)
 
 
-def _thread_name(pid: int, tid: int) -> str:
+def busy_waiting(pid: int, tid: int) -> bool:
+    """Whether the thread is one of BUSY_WAITING_THREADS (by its name; a thread that ended: False)."""
     try:
         with open(f"/proc/{pid}/task/{tid}/comm") as f:
-            return f.read().strip()
+            return f.read().startswith(BUSY_WAITING_THREADS)
     except OSError:
-        return ""
+        return False
 
 
 def _threads(pid: int) -> list[int]:
@@ -120,7 +121,7 @@ def apply(settings: SchedulingSettings, pid: int | None = None) -> list[str]:
     if settings.realtime_priority:
         param_ = os.sched_param(settings.realtime_priority)
         for tid in _threads(pid):
-            if _thread_name(pid, tid).startswith(BUSY_WAITING_THREADS):
+            if busy_waiting(pid, tid):
                 continue
             try:
                 os.sched_setscheduler(tid, os.SCHED_FIFO, param_)
@@ -139,7 +140,7 @@ def describe(pid: int | None = None) -> str:
     threads = _threads(pid)
     kinds, left = set(), 0
     for tid in threads:
-        if _thread_name(pid, tid).startswith(BUSY_WAITING_THREADS):
+        if busy_waiting(pid, tid):
             left += 1
             continue
         try:
@@ -151,7 +152,6 @@ def describe(pid: int | None = None) -> str:
     cpus = sorted(os.sched_getaffinity(pid))
     aside = f"; {left} busy-waiting middleware thread(s) on the default scheduler" if left else ""
     return f"{', '.join(sorted(kinds))} on CPUs {cpus} ({len(threads)} threads{aside})"
-
 
 
 def release(cpus: frozenset[int] | set[int] | None = None) -> None:

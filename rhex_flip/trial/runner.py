@@ -409,7 +409,7 @@ class _Goal:
         self.client, self.executor, self.opts, self.killer = client, executor, opts, killer
         self.goal_future = self.result_future = None
         self.t_goal = self.next_try = None
-        self.handle, self.result_asked, self.result_retries = None, 0.0, 0
+        self.handle, self.result_asked = None, 0.0
         self.lost = False  # the optimizer holding the goal was killed
 
     def turn(self):
@@ -459,7 +459,6 @@ class _Goal:
             return _Finished(self.result_future.result().result)
         if self.handle.status in FINAL_STATUS and time.monotonic() - self.result_asked > RESULT_RETRY:
             self.result_future, self.result_asked = self.handle.get_result_async(), time.monotonic()
-            self.result_retries += 1
         if self.client.t - self.t_goal > self.opts.sim_timeout:
             return _Finished()
         return _WAIT
