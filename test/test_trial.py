@@ -176,6 +176,22 @@ def test_a_stalled_lockstep_graph_names_the_node_it_waits_for():
     assert waited_on(at).startswith("duty_mapper or rhex_sim")
 
 
+def test_samples_that_stop_after_the_result_end_the_linger_within_the_stall_timeout():
+    """The simulator's silence can bring the result first (an abort on stale inputs); recording on after it
+    waited for sim time that never came, up to the 300 s wall timeout (seen in CI)."""
+    from types import SimpleNamespace
+
+    from rhex_flip.trial.runner import _linger
+    client = SimpleNamespace(t=1.0)
+    executor = SimpleNamespace(spin_once=lambda timeout_sec: time.sleep(timeout_sec))
+    killer = SimpleNamespace(poll=lambda _client: None)
+    opts = TrialOptions(realtime=True, stall_timeout=0.3, after_flip=1.0)
+    t0 = time.monotonic()
+    with pytest.raises(TrialError, match="no sample from rhex_sim for 0.3 s"):
+        _linger(executor, client, opts, t0, killer)
+    assert time.monotonic() - t0 < 5.0
+
+
 @pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "real time"])
 def test_a_trial_whose_simulator_stops_ends_within_the_stall_timeout_and_names_it(tmp_path, realtime):
     """rhex_sim frozen (SIGSTOP; in lockstep mid-thrust, in real time at the first flip state): sim time stops;

@@ -261,7 +261,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         with BagRecorder(client, bag) as recorder:
             _start_when_connected(client, executor, recorder, procs, t_wall, opts.wall_timeout)
             result = _drive(client, executor, opts, killer, t_wall, stop)
-            _linger(executor, client, opts.after_flip, t_wall, opts.wall_timeout, killer)
+            _linger(executor, client, opts, t_wall, killer)
         summary.bag = str(recorder.path)
         _fill_summary(summary, client, result, opts, killer)
         client.destroy_node()
@@ -341,21 +341,33 @@ class _Finished:
 def _drive(client: _Client, executor, opts: TrialOptions, killer: Killer, t_wall: float, stop):
     """Spin until the action result, a timeout or stop(); returns the result or None."""
     goal = _Autonomous(client, opts) if opts.autonomous else _Goal(client, executor, opts, killer)
-    t_seen, wall_seen = client.t, time.monotonic()
+    stall = _StallWatch(client, opts)
     while time.monotonic() - t_wall < opts.wall_timeout and not stop():
         executor.spin_once(timeout_sec=0.01)
         verdict = goal.turn()
         if isinstance(verdict, _Finished):
             return verdict.result
-        if client.t != t_seen:
-            t_seen, wall_seen = client.t, time.monotonic()
-        elif time.monotonic() - wall_seen > opts.stall_timeout:
+        stall.check()
+    return None
+
+
+class _StallWatch:
+    """Ends the trial (TrialError) once sim time has not advanced for stall_timeout of wall time."""
+
+    def __init__(self, client: _Client, opts: TrialOptions):
+        self.client, self.opts = client, opts
+        self.t_seen, self.wall_seen = client.t, time.monotonic()
+
+    def check(self):
+        client, opts = self.client, self.opts
+        if client.t != self.t_seen:
+            self.t_seen, self.wall_seen = client.t, time.monotonic()
+        elif time.monotonic() - self.wall_seen > opts.stall_timeout:
             if opts.realtime:   # the simulator steps on the wall clock: no sample for this long is a dead graph
                 raise TrialError(f"no sample from rhex_sim for {opts.stall_timeout:g} s of wall time after t = "
                                  f"{client.t:.3f} s (node logs: logs/ in the bag folder)")
             raise TrialError(f"sim time stopped at t = {client.t:.3f} s for {opts.stall_timeout:g} s of wall "
                              f"time: waiting for {waited_on(client)} (node logs: logs/ in the bag folder)")
-    return None
 
 
 def waited_on(client) -> str:
@@ -497,8 +509,12 @@ class _Goal:
             self.goal_future = client.action.send_goal_async(goal)
 
 
-def _linger(executor, client, duration: float, t_wall: float, wall_timeout: float, killer: Killer):
-    t_end = client.t + duration
-    while client.t < t_end and time.monotonic() - t_wall < wall_timeout:
+def _linger(executor, client, opts: TrialOptions, t_wall: float, killer: Killer):
+    """Record opts.after_flip more seconds of sim time after the result. A simulator that stops ends the
+    trial here too: its silence can bring the result first (the optimizer aborts on stale inputs)."""
+    t_end = client.t + opts.after_flip
+    stall = _StallWatch(client, opts)
+    while client.t < t_end and time.monotonic() - t_wall < opts.wall_timeout:
         executor.spin_once(timeout_sec=0.01)
         killer.poll(client)
+        stall.check()
