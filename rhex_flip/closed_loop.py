@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,9 @@ from rhex_flip.sim.model_plant import ModelPlant
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
 
+
+
+CORE_TIMES = ("attitude estimator", "contact detector", "flip machine + policy", "duty mapper")
 
 
 @dataclass
@@ -97,11 +101,15 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     started = False
     t_end = t_max
     finished = False
+    clock = time.perf_counter
     while True:
         s = sim.sample()
+        t0 = clock()
         e = est.update(s.gyro, s.accel, dt, kin.pitch_from_legs(robot, s.hip_angle))
+        t1 = clock()
         c = det.update(e.pitch, e.pitch_rate, e.pitch_acceleration, e.velocity, e.velocity_sigma, s.hip_angle,
                        s.hip_velocity, dt)
+        t2 = clock()
         stuck = bool(s.truth.pair_stuck[0]) if plant == "model" else c.rear_toe_stuck
         m = Measurement(s.t, e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle, s.hip_velocity,
                         s.battery_voltage, c.in_contact, stuck, c.compression)
@@ -109,11 +117,14 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         if not started and s.t >= rest_time and not gate.refusal():
             machine.start(s.t, max_thrusts)
             started = True
+        t3 = clock()
         out = machine.step(m)
+        t4 = clock()
         mapper.set_torque(out.motor_torque, s.t)
         mapper.set_hip_speeds(s.hip_velocity, s.t)
         mapper.set_battery(s.battery_voltage, s.t)
         duty = mapper.duty(s.t)
+        t5 = clock()
         g = s.truth
         th = out.thrust
         log.add(t=s.t, pitch=g.alpha, pitch_rate=g.alpha_dot, est_pitch=e.pitch, est_rate=e.pitch_rate,
@@ -131,7 +142,8 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
                 lp_ok=(th.ok if th is not None else True),
                 predicted_acc=(th.predicted_pitch_acceleration if th is not None else math.nan),
                 predicted_tail_force=(th.predicted_tail_normal_force if th is not None else math.nan),
-                contact_model=(th.contact_model if th is not None else 0))
+                contact_model=(th.contact_model if th is not None else 0),
+                core_time=(t1 - t0, t2 - t1, t4 - t3, t5 - t4))   # [s] CORE_TIMES, this sample
         if started and not finished and machine.done and machine.phase != Phase.IDLE:
             finished = True
             t_end = s.t + settle_after_flip

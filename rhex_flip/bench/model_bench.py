@@ -11,6 +11,11 @@ geometric median <= 30 us and >= 20x faster than OSQP; full cycle median
 <= 150 us, p99 <= 400 us. A third column, the p99 of each problem's fastest
 of its repeated calls, separates the computation from preemption by other
 processes on a shared machine.
+
+Then, per sample of closed-loop flips (rhex_flip.closed_loop, ``--flips``
+seeds), each controller core as the nodes call it: attitude estimator,
+contact detector, flip machine with its policy, duty mapper; their sum is
+the compute a 2 ms period must hold besides the ROS messages.
 """
 from __future__ import annotations
 
@@ -19,10 +24,12 @@ import time
 
 import numpy as np
 
+from rhex_flip.closed_loop import CORE_TIMES, run_flip
 from rhex_flip.control.flip_machine import Phase
 from rhex_flip.control.max_thrust import MaxThrust, contact_model
 from rhex_flip.model.dynamics import Contact
 from rhex_flip.model.params import load_robot, load_surface
+from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.model.thrust_lp import METHODS, solve
 
 from .operating_region import random_state
@@ -67,12 +74,25 @@ def run(problems: int = 1000, repeat: int = 5, seed: int = 0, surface: str = "li
     return stats
 
 
+def core_cycle(flips: int = 3, surface: str = "linoleum") -> dict:
+    """{core: (median_us, p99_us)} per sample over closed-loop flips (seeds 1..flips), plus 'sum' per sample."""
+    robot, surf, sim = load_robot(), load_surface(surface), load_sim_params()
+    times = np.concatenate([run_flip(robot, surf, sim, seed=k, t_max=6.0).array("core_time")
+                            for k in range(1, flips + 1)])
+    out = {name: (float(np.median(t)) * 1e6, float(np.percentile(t, 99)) * 1e6) for name, t in zip(CORE_TIMES, times.T)}
+    total = times.sum(axis=1)
+    out["sum"] = (float(np.median(total)) * 1e6, float(np.percentile(total, 99)) * 1e6)
+    out["n"] = len(times)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problems", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--surface", default="linoleum")
+    ap.add_argument("--flips", type=int, default=3, help="closed-loop flips for the per-sample table (0: none)")
     a = ap.parse_args(argv)
     stats = run(a.problems, a.repeat, a.seed, a.surface)
     n_states, n_lps, n_ok = stats.pop("n")
@@ -82,6 +102,12 @@ def main(argv=None) -> int:
     for name, (med, p99, p99_best) in stats.items():
         print(f"{name:18s} {med:10.1f} {p99:10.1f} {p99_best:23.1f}")
     print(f"OSQP / geometric median ratio: {ratio:.1f}x")
+    if a.flips:
+        cycle = core_cycle(a.flips, a.surface)
+        print(f"\ncontroller cores per sample, {cycle.pop('n')} samples of {a.flips} closed-loop flips")
+        print(f"{'':22s} {'median us':>10s} {'p99 us':>10s}")
+        for name, (med, p99) in cycle.items():
+            print(f"{name:22s} {med:10.1f} {p99:10.1f}")
     return 0
 
 

@@ -94,7 +94,8 @@ def chain(robot: RobotParams, pitch: float, pitch_rate: float, velocity, velocit
     difference is the mean over the last period, half a period old).
     """
     a, ad = pitch, pitch_rate
-    phi, phid = kin.pair_angles(hip_angle6), np.asarray(hip_speed6, dtype=float).reshape(3, 2).mean(1)
+    speed6 = np.asarray(hip_speed6, dtype=float)
+    phi, phid = kin.pair_angles(hip_angle6), 0.5 * (speed6[0::2] + speed6[1::2])
     g = kin.toe_angles(a, phi)
     gd = -ad - phid
     d_i = np.asarray(robot.leg_offsets)

@@ -180,8 +180,9 @@ def swing_through_air(alpha: float, phi, target_phi) -> np.ndarray:
 
 def pair_angles(hip_angle6) -> np.ndarray:
     """Hip angle of each leg pair (rear, middle, front): the circular mean of its left and right hips."""
-    phi = np.asarray(hip_angle6, dtype=float).reshape(3, 2)
-    return wrap(np.arctan2(np.sin(phi).sum(1), np.cos(phi).sum(1)))
+    phi = np.asarray(hip_angle6, dtype=float).reshape(6)
+    s, c = np.sin(phi), np.cos(phi)
+    return wrap(np.arctan2(s[0::2] + s[1::2], c[0::2] + c[1::2]))   # left + right (.sum(1) costs more)
 
 
 def pitch_from_legs(p: RobotParams, hip_angle6) -> float | None:
