@@ -182,7 +182,7 @@ def test_samples_that_stop_after_the_result_end_the_linger_within_the_stall_time
     from types import SimpleNamespace
 
     from rhex_flip.trial.runner import _linger
-    client = SimpleNamespace(t=1.0)
+    client = SimpleNamespace(t=1.0, t_answered=0.998)
     executor = SimpleNamespace(spin_once=lambda timeout_sec: time.sleep(timeout_sec))
     killer = SimpleNamespace(poll=lambda _client: None)
     opts = TrialOptions(realtime=True, stall_timeout=0.3, after_flip=1.0)
@@ -190,6 +190,27 @@ def test_samples_that_stop_after_the_result_end_the_linger_within_the_stall_time
     with pytest.raises(TrialError, match="no sample from rhex_sim for 0.3 s"):
         _linger(executor, client, opts, t0, killer)
     assert time.monotonic() - t0 < 5.0
+
+
+def test_a_graph_that_has_not_answered_yet_gets_the_startup_allowance_not_the_stall_timeout(monkeypatch):
+    """Before the controller's first answer sim time may stand (lockstep offers the first sample again until
+    the graph has matched): the limit is STARTUP_STALL; once it has answered, stall_timeout."""
+    from types import SimpleNamespace
+
+    from rhex_flip.trial import runner
+    monkeypatch.setattr(runner, "STARTUP_STALL", 0.6)
+    client = SimpleNamespace(t=0.0, t_answered=-math.inf, attitude={}, t0_ns=0)
+    watch = runner._StallWatch(client, TrialOptions(stall_timeout=0.2))
+    time.sleep(0.35)
+    watch.check()   # past stall_timeout, within the allowance: no error
+    time.sleep(0.35)
+    with pytest.raises(TrialError, match="for 0.6 s"):
+        watch.check()
+    client.t_answered = 0.0
+    watch = runner._StallWatch(client, TrialOptions(stall_timeout=0.2))
+    time.sleep(0.3)
+    with pytest.raises(TrialError, match="for 0.2 s"):
+        watch.check()
 
 
 @pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "real time"])

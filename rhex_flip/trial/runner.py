@@ -72,6 +72,7 @@ class TrialOptions:
     stall_timeout: float = 10.0          # [s] of wall time without sim time advancing ends the trial: in
     #   lockstep the simulator steps on after its 2 s answer timeout, in real time it steps on the wall clock,
     #   so only a stuck graph stays this long (in real time it had waited out the 300 s wall timeout)
+    #   (before the controller's first answer: STARTUP_STALL)
 
 
 @dataclass
@@ -351,8 +352,14 @@ def _drive(client: _Client, executor, opts: TrialOptions, killer: Killer, t_wall
     return None
 
 
+STARTUP_STALL = 60.0   # [s] of wall time: the stall limit until the controller first answers
+
+
 class _StallWatch:
-    """Ends the trial (TrialError) once sim time has not advanced for stall_timeout of wall time."""
+    """Ends the trial (TrialError) once sim time has not advanced for stall_timeout of wall time; before the
+    controller's first answer for STARTUP_STALL at least: a graph whose subscriptions are still matching is
+    coming up, not stalled (a five-process graph on a loaded machine answered its first sample after more
+    than 10 s; the simulator offers it again meanwhile)."""
 
     def __init__(self, client: _Client, opts: TrialOptions):
         self.client, self.opts = client, opts
@@ -360,13 +367,14 @@ class _StallWatch:
 
     def check(self):
         client, opts = self.client, self.opts
+        limit = opts.stall_timeout if math.isfinite(client.t_answered) else max(opts.stall_timeout, STARTUP_STALL)
         if client.t != self.t_seen:
             self.t_seen, self.wall_seen = client.t, time.monotonic()
-        elif time.monotonic() - self.wall_seen > opts.stall_timeout:
+        elif time.monotonic() - self.wall_seen > limit:
             if opts.realtime:   # the simulator steps on the wall clock: no sample for this long is a dead graph
-                raise TrialError(f"no sample from rhex_sim for {opts.stall_timeout:g} s of wall time after t = "
+                raise TrialError(f"no sample from rhex_sim for {limit:g} s of wall time after t = "
                                  f"{client.t:.3f} s (node logs: logs/ in the bag folder)")
-            raise TrialError(f"sim time stopped at t = {client.t:.3f} s for {opts.stall_timeout:g} s of wall "
+            raise TrialError(f"sim time stopped at t = {client.t:.3f} s for {limit:g} s of wall "
                              f"time: waiting for {waited_on(client)} (node logs: logs/ in the bag folder)")
 
 
