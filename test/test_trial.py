@@ -192,6 +192,25 @@ def test_samples_that_stop_after_the_result_end_the_linger_within_the_stall_time
     assert time.monotonic() - t0 < 5.0
 
 
+def test_a_start_service_that_never_answers_ends_the_trial_with_its_name():
+    """rhex_sim frozen before its start (SIGSTOP) answers no rhex_sim/start: the call gives up, named."""
+    from rhex_flip.trial.runner import _call
+    with RosContext() as ctx:
+        node = rclpy.create_node("silent_start_client", context=ctx)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        from std_srvs.srv import Trigger
+        server = rclpy.create_node("silent_start_server", context=ctx)
+        server.create_service(Trigger, "rhex_sim/start", lambda req, res: None)   # registered, never spun
+        client = node.create_client(Trigger, "rhex_sim/start")
+        t0 = time.monotonic()
+        with pytest.raises(TrialError, match="rhex_sim/start did not answer within 0.5 s"):
+            _call(node, executor, client, {}, timeout=0.5)
+        assert time.monotonic() - t0 < 10.0
+        for n in (node, server):
+            n.destroy_node()
+
+
 def test_a_graph_that_has_not_answered_yet_gets_the_startup_allowance_not_the_stall_timeout(monkeypatch):
     """Before the controller's first answer sim time may stand (lockstep offers the first sample again until
     the graph has matched): the limit is STARTUP_STALL; once it has answered, stall_timeout."""

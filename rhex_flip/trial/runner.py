@@ -305,11 +305,20 @@ def _fill_summary(summary: TrialSummary, client: _Client, result, opts: TrialOpt
     summary.kill = killer.record()
 
 
-def _call(client: _Client, executor, service, procs):
+SERVICE_TIMEOUT = 30.0   # [s] of wall time for rhex_sim/start to answer
+
+
+def _call(client: _Client, executor, service, procs, timeout: float = SERVICE_TIMEOUT):
+    """Call a Trigger service; a TrialError if it has not answered within timeout (a frozen simulator)."""
     future = service.call_async(Trigger.Request())
+    deadline = time.monotonic() + timeout
     while not future.done():
         executor.spin_once(timeout_sec=0.02)
         check_alive(procs)
+        if time.monotonic() > deadline:
+            service.remove_pending_request(future)
+            raise TrialError(f"{service.srv_name} did not answer within {timeout:g} s of wall time (node logs: "
+                             f"logs/ in the bag folder)")
 
 
 def _start_when_connected(client: _Client, executor, recorder: BagRecorder, procs, t_wall, wall_timeout):
