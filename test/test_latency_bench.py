@@ -13,8 +13,9 @@ def bench(*args):
 
 
 def assert_ran(r):
-    """It ran and answered, whatever the load (how well is the benchmark's business, not a test's)."""
-    assert r["samples"] > 100 and 0 < r["answered"] <= r["samples"], r
+    """It ran and answered, whatever the load (how well is the benchmark's business, not a test's): at most
+    one sample per 2 ms period (the one-process set-up published 85 in 2 s beside a loaded make test)."""
+    assert 0 < r["samples"] <= 500 * r["duration"] * 1.1 + 10 and 0 < r["answered"] <= r["samples"], r
     assert r["missed"] == r["missed_answers"] + r["late_ticks"]
 
 
