@@ -34,7 +34,6 @@ from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
 
 
-
 CORE_TIMES = ("attitude estimator", "contact detector", "flip machine + policy", "duty mapper")
 
 

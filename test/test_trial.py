@@ -194,12 +194,13 @@ def test_samples_that_stop_after_the_result_end_the_linger_within_the_stall_time
 
 def test_a_start_service_that_never_answers_ends_the_trial_with_its_name():
     """rhex_sim frozen before its start (SIGSTOP) answers no rhex_sim/start: the call gives up, named."""
+    from std_srvs.srv import Trigger
+
     from rhex_flip.trial.runner import _call
     with RosContext() as ctx:
         node = rclpy.create_node("silent_start_client", context=ctx)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
-        from std_srvs.srv import Trigger
         server = rclpy.create_node("silent_start_server", context=ctx)
         server.create_service(Trigger, "rhex_sim/start", lambda req, res: None)   # registered, never spun
         client = node.create_client(Trigger, "rhex_sim/start")

@@ -29,8 +29,8 @@ from rhex_flip.control.flip_machine import Phase
 from rhex_flip.control.max_thrust import MaxThrust, contact_model
 from rhex_flip.model.dynamics import Contact
 from rhex_flip.model.params import load_robot, load_surface
-from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.model.thrust_lp import METHODS, solve
+from rhex_flip.sim.sim_params import load_sim_params
 
 from .operating_region import random_state
 

@@ -94,8 +94,7 @@ def chain(robot: RobotParams, pitch: float, pitch_rate: float, velocity, velocit
     difference is the mean over the last period, half a period old).
     """
     a, ad = pitch, pitch_rate
-    speed6 = np.asarray(hip_speed6, dtype=float)
-    phi, phid = kin.pair_angles(hip_angle6), 0.5 * (speed6[0::2] + speed6[1::2])
+    phi, phid = kin.pair_angles(hip_angle6), kin.pair_mean(hip_speed6)
     g = kin.toe_angles(a, phi)
     gd = -ad - phid
     d_i = np.asarray(robot.leg_offsets)

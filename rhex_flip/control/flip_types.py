@@ -57,7 +57,8 @@ class Measurement:
         return kin.pair_angles(self.hip_angle)
 
     def pair_speed(self) -> np.ndarray:
-        return self.hip_speed.reshape(3, 2).mean(1)
+        """Mean hip speed of each pair."""
+        return kin.pair_mean(self.hip_speed)
 
 
 @dataclass

@@ -178,6 +178,12 @@ def swing_through_air(alpha: float, phi, target_phi) -> np.ndarray:
     return np.where(through, short - np.sign(short) * _TWO_PI, short)
 
 
+def pair_mean(values6) -> np.ndarray:
+    """Per leg pair (rear, middle, front), the mean of its left and right values (e.g. hip speeds)."""
+    v = np.asarray(values6, dtype=float).reshape(6)
+    return 0.5 * (v[0::2] + v[1::2])
+
+
 def pair_angles(hip_angle6) -> np.ndarray:
     """Hip angle of each leg pair (rear, middle, front): the circular mean of its left and right hips."""
     phi = np.asarray(hip_angle6, dtype=float).reshape(6)
