@@ -94,6 +94,7 @@ def test_same_seed_same_trial_in_separate_processes(linoleum_trial, tmp_path):
     s = run_trial(TrialOptions(surface="linoleum", bag=str(tmp_path / "procs")))
     assert s.success and s.thrusts == linoleum_trial.thrusts
     assert s.max_pitch == pytest.approx(linoleum_trial.max_pitch, abs=1e-6)
+    assert s.sim_time == linoleum_trial.sim_time   # recorded to the same sample, whenever the result arrived
 
 
 def flip_trial_exe():
@@ -182,7 +183,7 @@ def test_samples_that_stop_after_the_result_end_the_linger_within_the_stall_time
     from types import SimpleNamespace
 
     from rhex_flip.trial.runner import _linger
-    client = SimpleNamespace(t=1.0, t_answered=0.998)
+    client = SimpleNamespace(t=1.0, t_answered=0.998, t_final=None)
     executor = SimpleNamespace(spin_once=lambda timeout_sec: time.sleep(timeout_sec))
     killer = SimpleNamespace(poll=lambda _client: None)
     opts = TrialOptions(realtime=True, stall_timeout=0.3, after_flip=1.0)
@@ -190,6 +191,24 @@ def test_samples_that_stop_after_the_result_end_the_linger_within_the_stall_time
     with pytest.raises(TrialError, match="no sample from rhex_sim for 0.3 s"):
         _linger(executor, client, opts, t0, killer)
     assert time.monotonic() - t0 < 5.0
+
+
+@pytest.mark.parametrize("t_result", [0.552, 0.556, 0.570])
+def test_the_linger_ends_after_flip_past_the_final_state_whenever_the_result_arrives(t_result):
+    """The result's arrival varies by samples from run to run; the final FlipState's stamp does not. Its
+    message may come after the result: until then the result's arrival stands in."""
+    from types import SimpleNamespace
+
+    from rhex_flip.trial.runner import _linger
+    client = SimpleNamespace(t=t_result, t_answered=t_result, t_final=None)
+
+    def spin_once(timeout_sec):   # one 2 ms sample a spin; the final state (stamped 0.550) heard at 0.580
+        client.t = client.t_answered = round(client.t + 0.002, 6)
+        if client.t >= 0.580:
+            client.t_final = 0.550
+    opts = TrialOptions(after_flip=1.0)
+    _linger(SimpleNamespace(spin_once=spin_once), client, opts, time.monotonic(), SimpleNamespace(poll=lambda c: None))
+    assert client.t == pytest.approx(1.550)
 
 
 def test_a_start_service_that_never_answers_ends_the_trial_with_its_name():

@@ -122,6 +122,7 @@ class _Client(Node):
         self.phase = Phase.IDLE
         self.auto_start: float | None = None   # [s] the first sample of an autonomous attempt (auto_right)
         self.auto_end: FlipState | None = None   # its last state (FLIPPED or ABORTED)
+        self.t_final: float | None = None   # [s] stamp of the latest entry into FLIPPED or ABORTED
         self.peak_energy = -math.inf
         self.t = -math.inf
         self.create_subscription(BodyState, "rhex/ground_truth", self.on_truth, 100)
@@ -161,6 +162,8 @@ class _Client(Node):
             if phase in (Phase.FLIPPED, Phase.ABORTED) and self.auto_end is None:
                 self.auto_end = m
         if phase != self.phase:
+            if phase in (Phase.FLIPPED, Phase.ABORTED):
+                self.t_final = self.trial_time(stamp_ns(m.header.stamp))
             self.phase = phase
             if self.progress:
                 self.progress(phase.name, m.max_pitch, m.thrust_count, self.t)
@@ -504,6 +507,7 @@ class _Goal:
         if handle.accepted:
             self.handle, self.result_asked = handle, time.monotonic()
             self.result_future, self.t_goal = handle.get_result_async(), client.t
+            client.t_final = None   # this goal's final state is to come
             if not opts.realtime:
                 _call(client, self.executor, client.start, self.killer.procs)  # resume the paused simulator
             return _WAIT
@@ -527,11 +531,16 @@ class _Goal:
 
 
 def _linger(executor, client, opts: TrialOptions, t_wall: float, killer: Killer):
-    """Record opts.after_flip more seconds of sim time after the result. A simulator that stops ends the
-    trial here too: its silence can bring the result first (the optimizer aborts on stale inputs)."""
-    t_end = client.t + opts.after_flip
+    """Record opts.after_flip more seconds of sim time after the flip's final state (the result's arrival,
+    until that state's message has come). The end is a sample's stamp, not an arrival: the same in every
+    lockstep run. A simulator that stops ends the trial here too: its silence can bring the result first
+    (the optimizer aborts on stale inputs)."""
+    t_result = client.t
     stall = _StallWatch(client, opts)
-    while client.t < t_end and time.monotonic() - t_wall < opts.wall_timeout:
+
+    def t_end():
+        return (client.t_final if client.t_final is not None else t_result) + opts.after_flip
+    while client.t < t_end() and time.monotonic() - t_wall < opts.wall_timeout:
         executor.spin_once(timeout_sec=0.01)
         killer.poll(client)
         stall.check()
