@@ -51,6 +51,9 @@ class TrialLog:
     max_pitch: float = 0.0
     flip_time: float = math.nan
     message: str = ""
+    mu_t_estimate: float = math.nan   # the online toe friction fit at the end (thrust estimate_friction), or nan
+    mu_t_sigma: float = math.nan
+    mu_t_samples: int = 0
 
     def add(self, **values):
         for k, v in values.items():
@@ -111,7 +114,8 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         t2 = clock()
         stuck = bool(s.truth.pair_stuck[0]) if plant == "model" else c.rear_toe_stuck
         m = Measurement(s.t, e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle, s.hip_velocity,
-                        s.battery_voltage, c.in_contact, stuck, c.compression)
+                        s.battery_voltage, c.in_contact, stuck, c.compression, e.acceleration, c.toe_speed,
+                        c.toe_speed_sigma, e.velocity, e.velocity_sigma)
         gate.update(s.t, e.pitch, e.pitch_rate, rotate(e.q, (0.0, 0.0, 1.0))[2], dt)
         if not started and s.t >= rest_time and not gate.refusal():
             machine.start(s.t, max_thrusts)
@@ -142,6 +146,8 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
                 predicted_acc=(th.predicted_pitch_acceleration if th is not None else math.nan),
                 predicted_tail_force=(th.predicted_tail_normal_force if th is not None else math.nan),
                 contact_model=(th.contact_model if th is not None else 0),
+                mu_t=(out.friction.mu_t if out.friction is not None else math.nan),
+                mu_t_sigma=(out.friction.sigma if out.friction is not None else math.nan),
                 core_time=(t1 - t0, t2 - t1, t4 - t3, t5 - t4))   # [s] CORE_TIMES, this sample
         if started and not finished and machine.done and machine.phase != Phase.IDLE:
             finished = True
@@ -159,6 +165,8 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     log.success = log.flipped and (log.upright or plant == "model")
     r = machine.result()
     log.thrusts, log.max_pitch, log.message = r.thrusts, r.max_pitch, r.message
+    if out.friction is not None:
+        log.mu_t_estimate, log.mu_t_sigma, log.mu_t_samples = out.friction.mu_t, out.friction.sigma, out.friction.samples
     if not started:
         log.message = f"never started: {gate.refusal()}"
     return log

@@ -23,6 +23,12 @@ class FakePolicy:
         self.phases.append(phase)
         return ThrustCommand(np.where(active, self.torque, 0.0), ok=self.ok)
 
+    def commanded(self, m, phase, motor_torque):
+        pass
+
+    def friction(self):
+        return None
+
 
 def meas(t, pitch=0.0, rate=0.0, acc=0.0, phi=None, contact=(True, True, True), stuck=False, v=24.0):
     phi = np.zeros(6) if phi is None else np.asarray(phi, float)

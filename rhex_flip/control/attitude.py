@@ -74,6 +74,7 @@ class AttitudeEstimate:
     kinematic_reset: bool
     velocity: np.ndarray   # [m/s] COM velocity in the world since the last rest (nan without the robot's data)
     velocity_sigma: float  # [m/s] its 1-sigma per axis
+    acceleration: np.ndarray  # [m/s^2] COM acceleration in the world (specific force less its value at rest)
 
 
 class AttitudeEstimator:
@@ -187,10 +188,11 @@ class AttitudeEstimator:
         self._prev_rate = rate
         if self.velocity is not None:
             v, v_sigma = self.velocity.update(self.q, accel, dt, at_rest, self.attitude_sigma())
+            acc = self.velocity.acceleration.copy()
         else:
-            v, v_sigma = np.full(3, np.nan), math.nan
+            v, v_sigma, acc = np.full(3, np.nan), math.nan, np.full(3, np.nan)
         return AttitudeEstimate(self.q.copy(), quat.paper_pitch(self.q), rate, self._accel_f,
-                                self.bias.copy(), at_rest, reset, v, v_sigma)
+                                self.bias.copy(), at_rest, reset, v, v_sigma, acc)
 
     def attitude_sigma(self) -> float:
         """[rad] 1-sigma of the integrated attitude since the last rest: the data sheet's white noise and

@@ -105,6 +105,7 @@ class Output:
     thrust_count: int
     max_pitch: float
     message: str = ""
+    friction: object = None           # the policy's online toe friction fit (FrictionEstimate), None without
 
 
 @dataclass(frozen=True)
@@ -217,7 +218,8 @@ class FlipMachine:
         handler = getattr(self, f"_on_{self.phase.name.lower()}")
         torque, thrust = handler(m)
         torque = self._limit(np.asarray(torque, dtype=float), m)
-        return Output(self.phase, torque, thrust, a.thrusts, a.max_pitch, a.message)
+        self.policy.commanded(m, self.phase, torque)
+        return Output(self.phase, torque, thrust, a.thrusts, a.max_pitch, a.message, self.policy.friction())
 
     # -- phases --------------------------------------------------------------
     def _on_idle(self, m):

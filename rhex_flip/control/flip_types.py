@@ -51,6 +51,11 @@ class Measurement:
     in_contact: np.ndarray      # (3,) bool, pairs that reach the ground
     rear_toe_stuck: bool
     compression: np.ndarray | None = None  # (3,) [m] estimated radial leg compression (nan: not touching)
+    acceleration: np.ndarray | None = None  # (3,) [m/s^2] body acceleration, world frame, gravity removed
+    toe_speed: np.ndarray | None = None     # (3,) [m/s] estimated toe speed along the ground, + forward
+    toe_speed_sigma: np.ndarray | None = None  # (3,) [m/s] its 1-sigma
+    velocity: np.ndarray | None = None      # (3,) [m/s] body velocity since the last rest, world frame
+    velocity_sigma: float = float("nan")    # [m/s] its 1-sigma per axis
 
     def pair_angle(self) -> np.ndarray:
         """Mean hip angle of each pair (left and right legs move together)."""
@@ -81,3 +86,9 @@ class ThrustPolicy(Protocol):
     def begin(self, m: Measurement, phase: Phase) -> None: ...
 
     def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand: ...
+
+    def commanded(self, m: Measurement, phase: Phase, motor_torque: np.ndarray) -> None:
+        """Every cycle: the motor torques the machine sends for m, in phase (what acts a period later)."""
+
+    def friction(self):
+        """The online toe friction fit (control.friction_estimate.FrictionEstimate), or None without one."""

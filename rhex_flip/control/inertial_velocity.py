@@ -36,6 +36,7 @@ class InertialVelocity:
         self.robot = robot
         self.g_rest = np.array([0.0, 0.0, GRAVITY])
         self.velocity = np.zeros(3)
+        self.acceleration = np.zeros(3)   # [m/s^2] the last sample's, world frame
         self.sigma = 0.0           # [m/s] 1-sigma per world axis
         self.moving_for = 0.0      # [s] since the last rest
         self._q_rest = None
@@ -52,6 +53,7 @@ class InertialVelocity:
         """One sample: attitude q (base_link -> world), specific force [m/s^2] in base_link, and the
         attitude's 1-sigma [rad] from its estimator (None: the gyro's white noise and bias walk alone)."""
         f_world = quat.rotate(q, specific_force)
+        self.acceleration = np.asarray(f_world, dtype=float) - self.g_rest
         if at_rest:
             k = dt / (REST_FILTER_TIME + dt)
             self.g_rest += k * (f_world - self.g_rest)
@@ -60,7 +62,7 @@ class InertialVelocity:
             self.sigma = 0.0
             return self.velocity.copy(), self.sigma
         p = self.robot
-        self.velocity += (f_world - self.g_rest) * dt
+        self.velocity += self.acceleration * dt
         self.moving_for += dt
         t = self.moving_for
         turned = _angle_between(self._q_rest, q) if self._q_rest is not None else 0.0

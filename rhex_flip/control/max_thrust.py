@@ -29,6 +29,7 @@ from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.spec import ParameterError, param, validate
 
 from .flip_machine import Measurement, Phase, ThrustCommand
+from .friction_estimate import FrictionEstimate, OnlineFriction
 
 # HipTorque.MODEL_* and ACTIVE_* values (rhex_flip_msgs/msg/HipTorque.msg).
 MODEL_CODE = {dyn.Contact.FREE: 1, dyn.Contact.SLIDING: 2, dyn.Contact.STUCK_REAR: 3}
@@ -53,6 +54,9 @@ class MaxThrustConfig:
     spring_aware: bool = param(
         True, "keep the tail down also with the legs' measured spring forces (false: the paper's rigid model "
         "alone, whose tail constraint the compliant legs defeat)")
+    estimate_friction: bool = param(
+        False, "fit the toe friction mu_t online during Thrust I (control/friction_estimate.py) and use it in "
+        "the LP, instead of the surface file's, once the fit is confident")
 
     def __post_init__(self):
         validate(self)
@@ -63,9 +67,23 @@ class MaxThrust:
 
     def __init__(self, robot: RobotParams, surface: SurfaceParams, config: MaxThrustConfig = MaxThrustConfig()):
         self.robot, self.surface, self.cfg = robot, surface, config
+        self.file_surface = surface
+        self.online = OnlineFriction(robot, surface) if config.estimate_friction else None
 
     def begin(self, m: Measurement, phase: Phase) -> None:
         pass
+
+    def commanded(self, m: Measurement, phase: Phase, motor_torque: np.ndarray) -> None:
+        """Feed the online friction fit; once it is confident the LP takes its mu_t."""
+        if self.online is None:
+            return
+        self.online.record(m, phase, motor_torque)
+        estimate = self.online.estimate()
+        if estimate.confident:
+            self.surface = replace(self.file_surface, mu_t=float(estimate.mu_t))
+
+    def friction(self) -> FrictionEstimate | None:
+        return self.online.estimate() if self.online is not None else None
 
     def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand:
         active = np.asarray(active, dtype=bool)

@@ -62,3 +62,9 @@ class OpenLoopSweep:
         err = kin.wrap(ref - m.pair_angle())
         per_motor = g * (c.kp * err + c.kd * ((-v if moving else 0.0) - m.pair_speed()))
         return ThrustCommand(pair_torque=np.where(active, 2.0 * per_motor, 0.0), status="open_loop")
+
+    def commanded(self, m: Measurement, phase: Phase, motor_torque: np.ndarray) -> None:
+        """Open loop: what was sent does not feed back."""
+
+    def friction(self):
+        return None

@@ -43,3 +43,9 @@ def pair_torque_limits(p: RobotParams, phi_dot_pairs, v_s, scale=(1.0, 1.0, 1.0)
     lo, hi = motor_torque_limits(p, phi_dot_pairs, v_s)
     s = np.asarray(scale, dtype=float) * p.motors_per_pair
     return lo * s, hi * s
+
+
+def leg_inertia(p: RobotParams) -> float:
+    """What one motor turns with its leg swinging free [kg m^2]: the rotor reflected through the gearbox,
+    J_r / m_g^2, and the leg, a uniform rod about its hip, m_leg l^2 / 3."""
+    return p.rotor_inertia / (p.m_g * p.m_g) + p.leg_mass * p.l * p.l / 3.0

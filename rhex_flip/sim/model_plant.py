@@ -34,11 +34,10 @@ import numpy as np
 from rhex_flip.model import dynamics as dyn
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.dynamics import GRAVITY
-from rhex_flip.model.motor import torque_from_duty
+from rhex_flip.model.motor import leg_inertia, torque_from_duty
 from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.spec import ParameterError
 
-from . import physical
 from .sensors import HipEncoders, InertialAxis3
 from .sim_params import SimParams
 from .ground_truth import GroundTruth
@@ -75,7 +74,7 @@ class ModelPlant:
         plant_robot, self.plant_surface = sim_params.plant(robot, surface)
         self.plant_robot = dataclasses.replace(plant_robot, toe_radius=0.0)
         p = self.plant_robot
-        self.rotor = p.motors_per_pair * (physical.hip_armature(p) + physical.leg_masses(p)[1] * p.l ** 2)
+        self.rotor = p.motors_per_pair * leg_inertia(p)
         self.tip_over = math.pi / 2 - math.atan2(p.h, p.d)
         streams = np.random.SeedSequence(seed).spawn(4)
         rng = [np.random.Generator(np.random.PCG64(s)) for s in streams]
