@@ -146,7 +146,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
                 predicted_acc=(th.predicted_pitch_acceleration if th is not None else math.nan),
                 predicted_tail_force=(th.predicted_tail_normal_force if th is not None else math.nan),
                 contact_model=(th.contact_model if th is not None else 0),
-                mu_t=(out.friction.mu_t if out.friction is not None else math.nan),
+                mu_t=out.mu_t, mu_t_estimate=(out.friction.mu_t if out.friction is not None else math.nan),
                 mu_t_sigma=(out.friction.sigma if out.friction is not None else math.nan),
                 core_time=(t1 - t0, t2 - t1, t4 - t3, t5 - t4))   # [s] CORE_TIMES, this sample
         if started and not finished and machine.done and machine.phase != Phase.IDLE:

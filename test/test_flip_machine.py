@@ -27,7 +27,7 @@ class FakePolicy:
         pass
 
     def friction(self):
-        return None
+        return float("nan"), None
 
 
 def meas(t, pitch=0.0, rate=0.0, acc=0.0, phi=None, contact=(True, True, True), stuck=False, v=24.0):

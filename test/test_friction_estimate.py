@@ -1,7 +1,9 @@
 """The online toe friction fit (control/friction_estimate.py): synthetic samples that obey its relations,
 what it refuses to learn from, and the closed loop on the simulated robot."""
 import dataclasses
+import json
 import math
+import subprocess
 
 import numpy as np
 import pytest
@@ -13,6 +15,8 @@ from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.sim_params import load_sim_params
+from rhex_flip.trial.bag_io import load_trial
+from rhex_flip.trial.processes import executable
 
 ROBOT = load_robot()
 LINO = load_surface("linoleum")
@@ -109,3 +113,17 @@ def test_the_closed_loop_fit_on_linoleum_reads_the_plant_s_friction_and_the_flip
     log = run_flip(ROBOT, LINO, load_sim_params(None), seed=1, thrust_config=MaxThrustConfig(estimate_friction=True))
     assert log.success and log.mu_t_samples >= 10
     assert log.mu_t_estimate == pytest.approx(LINO.mu_t, abs=0.05)   # measured 0.36-0.40 over seeds 1-20
+
+
+def test_flip_trial_estimate_friction_reports_the_fit_from_the_graph(tmp_path):
+    """The installed flip_trial, one process: FlipState carries the fit, the JSON its end value."""
+    out = subprocess.run([executable("flip_trial"), "--estimate-friction", "--single-process", "--no-report",
+                          "--json", "--bag", str(tmp_path / "bag")], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["success"] and summary["mu_t_estimate"] == pytest.approx(LINO.mu_t, abs=0.05)
+    assert 0.0 < summary["mu_t_sigma"] < 0.1
+    states = load_trial(tmp_path / "bag", keys=("rhex/flip_state",)).series["rhex/flip_state"]
+    fitted = np.isfinite(np.asarray(states["mu_t_estimate"], dtype=float))
+    assert fitted.any() and not fitted.all()        # nan until Thrust I's first samples
+    assert np.all(np.asarray(states["mu_t"], dtype=float) == LINO.mu_t)   # never confident: the file's value

@@ -105,6 +105,7 @@ class Output:
     thrust_count: int
     max_pitch: float
     message: str = ""
+    mu_t: float = math.nan            # the toe friction the policy's model uses now (nan: no model)
     friction: object = None           # the policy's online toe friction fit (FrictionEstimate), None without
 
 
@@ -219,7 +220,7 @@ class FlipMachine:
         torque, thrust = handler(m)
         torque = self._limit(np.asarray(torque, dtype=float), m)
         self.policy.commanded(m, self.phase, torque)
-        return Output(self.phase, torque, thrust, a.thrusts, a.max_pitch, a.message, self.policy.friction())
+        return Output(self.phase, torque, thrust, a.thrusts, a.max_pitch, a.message, *self.policy.friction())
 
     # -- phases --------------------------------------------------------------
     def _on_idle(self, m):

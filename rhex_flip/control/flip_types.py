@@ -90,5 +90,6 @@ class ThrustPolicy(Protocol):
     def commanded(self, m: Measurement, phase: Phase, motor_torque: np.ndarray) -> None:
         """Every cycle: the motor torques the machine sends for m, in phase (what acts a period later)."""
 
-    def friction(self):
-        """The online toe friction fit (control.friction_estimate.FrictionEstimate), or None without one."""
+    def friction(self) -> tuple:
+        """(the toe friction mu_t the policy's model uses now, nan without a model; the online fit,
+        a control.friction_estimate.FrictionEstimate, or None without one)."""

@@ -82,8 +82,8 @@ class MaxThrust:
         if estimate.confident:
             self.surface = replace(self.file_surface, mu_t=float(estimate.mu_t))
 
-    def friction(self) -> FrictionEstimate | None:
-        return self.online.estimate() if self.online is not None else None
+    def friction(self) -> tuple[float, FrictionEstimate | None]:
+        return self.surface.mu_t, (self.online.estimate() if self.online is not None else None)
 
     def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand:
         active = np.asarray(active, dtype=bool)

@@ -6,6 +6,7 @@ pitch, which the state machine handles. No model, no tail-contact constraint.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -66,5 +67,5 @@ class OpenLoopSweep:
     def commanded(self, m: Measurement, phase: Phase, motor_torque: np.ndarray) -> None:
         """Open loop: what was sent does not feed back."""
 
-    def friction(self):
-        return None
+    def friction(self) -> tuple:
+        return math.nan, None

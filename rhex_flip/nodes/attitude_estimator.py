@@ -114,6 +114,7 @@ class AttitudeEstimatorNode(Node):
         att = Attitude(pitch=e.pitch, pitch_rate=e.pitch_rate, pitch_acceleration=e.pitch_acceleration,
                        kinematic_reset=e.kinematic_reset, velocity_sigma=float(e.velocity_sigma), at_rest=e.at_rest)
         att.velocity.x, att.velocity.y, att.velocity.z = (float(v) for v in e.velocity)
+        att.acceleration.x, att.acceleration.y, att.acceleration.z = (float(v) for v in e.acceleration)
         att.header.stamp = raw.header.stamp
         att.header.frame_id = self.frame
         att.orientation.x, att.orientation.y, att.orientation.z, att.orientation.w = x, y, z, w

@@ -150,7 +150,11 @@ class ThrustOptimizerNode(Node):
         m = Measurement(t=t, pitch=att.pitch, pitch_rate=att.pitch_rate, pitch_acceleration=att.pitch_acceleration,
                         hip_angle=np.asarray(js.position, float), hip_speed=np.asarray(js.velocity, float),
                         battery_voltage=v, in_contact=np.asarray(c.in_contact, bool), rear_toe_stuck=c.rear_toe_stuck,
-                        compression=np.asarray(c.compression, float))
+                        compression=np.asarray(c.compression, float),
+                        acceleration=np.array((att.acceleration.x, att.acceleration.y, att.acceleration.z)),
+                        toe_speed=np.asarray(c.toe_speed, float), toe_speed_sigma=np.asarray(c.toe_speed_sigma, float),
+                        velocity=np.array((att.velocity.x, att.velocity.y, att.velocity.z)),
+                        velocity_sigma=att.velocity_sigma)
         values = np.concatenate(([m.pitch, m.pitch_rate, m.pitch_acceleration, m.battery_voltage], m.hip_angle, m.hip_speed))
         if not np.all(np.isfinite(values)):
             self.diag.error("non-finite attitude, joint state or battery: zero torque", "rejected_nonfinite")
@@ -231,7 +235,11 @@ class ThrustOptimizerNode(Node):
         self.answer.keep(stamp_ns(stamp), (self.pub_torque, msg))
         if self.pub_state.get_subscription_count():  # a publication less per cycle when nobody records it
             st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
-                           max_pitch=out.max_pitch, controller=self.running_controller, autonomous=self.autonomous)
+                           max_pitch=out.max_pitch, controller=self.running_controller, autonomous=self.autonomous,
+                           mu_t=out.mu_t, mu_t_estimate=math.nan, mu_t_sigma=math.inf)
+            if out.friction is not None:
+                st.mu_t_estimate, st.mu_t_sigma = float(out.friction.mu_t), float(out.friction.sigma)
+                st.mu_t_samples = out.friction.samples
             st.header.stamp = stamp
             self.pub_state.publish(st)
 

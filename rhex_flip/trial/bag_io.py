@@ -41,7 +41,7 @@ _SEPARATOR = "=" * 80
 # A field a message does not have (an older or newer message definition) is left out.
 FIELDS = {
     "rhex/attitude": ("pitch", "pitch_rate", "pitch_acceleration"),
-    "rhex/flip_state": ("phase", "thrust_count", "max_pitch", "controller"),
+    "rhex/flip_state": ("phase", "thrust_count", "max_pitch", "controller", "mu_t", "mu_t_estimate"),
     "rhex/hip_torque": ("pair_torque", "motor_torque", "predicted_tail_normal_force",
                         "predicted_pitch_acceleration", "fallback"),
     "rhex/toe_contact": ("in_contact", "rear_toe_stuck", "toe_speed", "toe_speed_sigma", "compression"),

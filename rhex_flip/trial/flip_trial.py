@@ -50,6 +50,9 @@ def parse_args(argv):
                    help="send no goal: thrust_optimizer's auto_right starts the flip once the robot has lain on "
                         "its back at rest for auto_right_delay (2 s)")
     p.add_argument("--max-thrusts", type=int, default=0, help="give up after this many thrusts (0: node default)")
+    p.add_argument("--estimate-friction", action="store_true",
+                   help="the toe friction fitted online during Thrust I (thrust_optimizer estimate_friction): "
+                        "reported as mu_t_estimate, and used by the LP once confident")
     p.add_argument("--kill", metavar="NODE@PHASE[+RESTART_DELAY]",
                    help="fail-safe study (separate processes): SIGKILL a controller node when the flip first "
                         "reaches PHASE (e.g. thrust_optimizer@THRUST_I) and, with +SECONDS, restart it that "
@@ -118,7 +121,8 @@ def main(argv=None) -> int:
                         sim_params_file=args.sim_params, bag=args.bag, realtime=args.realtime,
                         single_process=args.layout == "single", composed=args.layout == "composed",
                         max_thrusts=args.max_thrusts, kill=args.kill, realtime_priority=args.realtime_priority,
-                        autonomous=args.autonomous)
+                        autonomous=args.autonomous,
+                        overrides={"thrust_optimizer": {"estimate_friction": True}} if args.estimate_friction else {})
 
     def progress(phase, max_pitch, thrusts, t):
         print(f"  t={t:6.3f} s  {phase:<10s} max pitch {max_pitch:5.2f} rad  thrusts {thrusts}", file=sys.stderr)
@@ -152,6 +156,8 @@ def main(argv=None) -> int:
     print(outcome
           + ("" if s.tail_lift_max is None else f"tail corner up {1000 * s.tail_lift_max:.1f} mm during the thrusts, ")
           + ("" if s.stick_delay is None else f"stuck-toe switch {1000 * s.stick_delay:+.0f} ms after the true stick, ")
+          + ("" if s.mu_t_estimate is None else f"toe friction fitted {s.mu_t_estimate:.3f}"
+             + ("" if s.mu_t_sigma is None else f" +- {s.mu_t_sigma:.3f}") + ", ")
           + s.message)
     print(f"bag: {s.bag}" + (f"  figures: {s.bag}/*.png" if out.get("figures") else "")
           + (f"  animation: {out['animation']}" if out.get("animation") else ""))

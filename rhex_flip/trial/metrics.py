@@ -119,4 +119,5 @@ def log_figures(robot: RobotParams, log) -> dict:
                                         a("pair_stuck")[:, 0], a("contact_model") == STUCK_MODEL),
                 thrust_apex=[p["apex"] for p in per], thrust_peak_energy=[p["peak_energy"] for p in per],
                 peak_energy=float(a("energy").max()),
-                max_pitch_error=float(np.max(np.abs(a("pitch") - a("est_pitch")))))
+                max_pitch_error=float(np.max(np.abs(a("pitch") - a("est_pitch")))),
+                mu_t_estimate=finite_or_none(log.mu_t_estimate), mu_t_sigma=finite_or_none(log.mu_t_sigma))

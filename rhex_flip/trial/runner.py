@@ -97,6 +97,8 @@ class TrialSummary:
     sim_time: float = 0.0
     wall_time: float = 0.0
     kill: dict | None = None             # node, phase, t_kill, t_restart (sim time), when TrialOptions.kill
+    mu_t_estimate: float | None = None   # the online toe friction fit at the end (thrust_optimizer estimate_friction)
+    mu_t_sigma: float | None = None      # its 1-sigma
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -123,6 +125,7 @@ class _Client(Node):
         self.auto_start: float | None = None   # [s] the first sample of an autonomous attempt (auto_right)
         self.auto_end: FlipState | None = None   # its last state (FLIPPED or ABORTED)
         self.t_final: float | None = None   # [s] stamp of the latest entry into FLIPPED or ABORTED
+        self.friction: tuple[float, float] | None = None   # the last FlipState's (mu_t_estimate, mu_t_sigma)
         self.peak_energy = -math.inf
         self.t = -math.inf
         self.create_subscription(BodyState, "rhex/ground_truth", self.on_truth, 100)
@@ -156,6 +159,8 @@ class _Client(Node):
     def on_state(self, m: FlipState):
         phase = Phase(m.phase)
         self.states[stamp_ns(m.header.stamp)] = (m.phase, m.thrust_count)
+        if math.isfinite(m.mu_t_estimate):
+            self.friction = (m.mu_t_estimate, m.mu_t_sigma)
         if m.autonomous:
             if self.auto_start is None:
                 self.auto_start = self.trial_time(stamp_ns(m.header.stamp))
@@ -306,6 +311,9 @@ def _fill_summary(summary: TrialSummary, client: _Client, result, opts: TrialOpt
     summary.max_pitch_error = client.pitch_error()
     summary.sim_time = max(client.t, 0.0)
     summary.kill = killer.record()
+    if client.friction is not None:
+        summary.mu_t_estimate, sigma = client.friction
+        summary.mu_t_sigma = sigma if math.isfinite(sigma) else None
 
 
 SERVICE_TIMEOUT = 30.0   # [s] of wall time for rhex_sim/start to answer

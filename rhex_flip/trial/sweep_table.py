@@ -57,6 +57,7 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
         time_mean, time_std = _mean_std([r["flip_time"] for r in reported])
         tails = [r.get("tail_lift_max") for r in ran]
         sticks = [r.get("stick_delay") for r in ran if r.get("stick_delay") is not None]
+        mus = [r.get("mu_t_estimate") for r in ran if r.get("mu_t_estimate") is not None]
         try:
             mu_t = load_surface(sc.surface).mu_t
         except ParameterError:
@@ -81,6 +82,8 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
             "stick_delay_median": _stat(sticks, statistics.median), "stick_delay_min": _stat(sticks, min),
             "stick_delay_max": _stat(sticks, max), "stick_known": len(sticks),
             "stick_on_time": sum(1 for x in sticks if STICK_WINDOW[0] <= x <= STICK_WINDOW[1]),
+            "mu_t_estimate_mean": _stat(mus, statistics.fmean), "mu_t_estimate_min": _stat(mus, min),
+            "mu_t_estimate_max": _stat(mus, max), "mu_t_estimated": len(mus),
             "wall_time_mean": _mean_std([r.get("wall_time") for r in mine])[0],
             "paper_mu_t": paper.get("mu_t", ""), "paper_success": paper.get("success", ""),
             "paper_thrusts": paper.get("thrusts", ""), "paper_note": paper.get("note", ""),
@@ -101,7 +104,7 @@ CSV_FIELDS = ("scenario", "surface", "controller", "plant", "fault", "mu_t", "tr
               "tail_lift_median", "tail_lift_max", "tail_down", "tail_known",
               "stick_delay_median", "stick_delay_min", "stick_delay_max", "stick_known", "stick_on_time",
               *(f"{q}_{k + 1}" for k in range(SHOWN_THRUSTS) for q in ("apex", "energy")),
-              "wall_time_mean", "paper_mu_t", "paper_success", "paper_thrusts", "paper_note")
+              "mu_t_estimate_mean", "mu_t_estimate_min", "mu_t_estimate_max", "mu_t_estimated", "wall_time_mean", "paper_mu_t", "paper_success", "paper_thrusts", "paper_note")
 
 
 def write_csv(rows: list[dict], path: Path) -> Path:
@@ -186,6 +189,12 @@ def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs
         notes.append(f"~random: seed k on randomised plant k (rhex_flip.trial.random_plants: {ranges}, battery "
                      f"EMF {random_plants.EMF_RANGE[0]:g}-{random_plants.EMF_RANGE[1]:g} V, uniform), the "
                      f"controller nominal; each trial's plant is in trials.jsonl (plant_draw) and plants/.")
+    fitted = [r for r in rows if r.get("mu_t_estimated")]
+    if fitted:
+        notes.append("Toe friction fitted online in Thrust I (thrust_optimizer estimate_friction), mean (range) "
+                     "over the trials that fitted it: " + "; ".join(
+                         f"{r['scenario']} {r['mu_t_estimate_mean']:.3f} ({r['mu_t_estimate_min']:.3f}-"
+                         f"{r['mu_t_estimate_max']:.3f}, {r['mu_t_estimated']} trials)" for r in fitted) + ".")
     used = [r["fault"] for r in rows if r.get("fault")]
     if used:
         notes.append("Faults (rhex_sim parameters, rhex_flip.trial.sweep_scenarios.FAULTS): "

@@ -21,3 +21,7 @@ uint32 thrust_count    # thrust phases started so far in this attempt
 float64 max_pitch      # [rad] the largest pitch alpha (paper's convention) reached in this attempt
 string controller      # "model_based" or "open_loop"
 bool autonomous        # the attempt was started by auto_right (thrust_optimizer), not by a self_right goal
+float64 mu_t           # [-] the toe friction the thrust LP uses now: the surface file's until the online fit is confident
+float64 mu_t_estimate  # [-] the online fit (thrust_optimizer estimate_friction; nan: off, or no sample yet)
+float64 mu_t_sigma     # [-] its 1-sigma (inf until it can be told)
+uint32 mu_t_samples    # Thrust I samples in the fit
