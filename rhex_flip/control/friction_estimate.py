@@ -60,10 +60,9 @@ class FrictionConfig:
     mu_step: float = param(0.01, "grid step of the fit", "-", 0.0, 1.0, lo_open=True, declared=False)
     slide_sigmas: float = param(3.0, "a toe slides when its estimated speed is beyond this many sigma", "-",
                                 0.0, 100.0, lo_open=True, declared=False)
-    min_samples: int = param(10, "samples before the estimate may be used", "", 1, 10000,
-                             name="friction_min_samples")
+    min_samples: int = param(10, "samples before the estimate may be used", "", 1, 10000, declared=False)
     confident_sigma: float = param(0.03, "the LP uses the estimate once its 1-sigma is below this", "-",
-                                   0.0, 1.0, lo_open=True, name="friction_confident_sigma")
+                                   0.0, 1.0, lo_open=True, declared=False)
     force_sigma: float = param(2.0, "1-sigma of the force balances (accelerometer, leg masses)", "N", 0.0, 1e3,
                                lo_open=True, declared=False)
     torque_sigma: float = param(0.3, "1-sigma of a pair's torque on its leg (motor model, hip acceleration)",
