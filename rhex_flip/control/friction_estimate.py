@@ -14,17 +14,21 @@ for RHex's spring legs, sample by sample:
       G_z (l_c cos g + mu_t (l_c sin g + r)) = -tau_leg,   l_c = l - r - delta;
 - the rear toe, stuck, takes the force its torque and its spring give,
       l_c cos g G_z + (l_c sin g + r) G_y = -tau_leg,   sin g G_z - cos g G_y = n k delta,
-  and sliding forward, G_y = -mu_t G_z instead of the spring row;
-- the tail corner carries the rest, sliding forward with the surface's mu_b,
-      sum G_z + F_zc = m (a_z + g),   sum G_y - mu_b F_zc = m a_y,
+  and sliding (either way, by its speed), G_y = -+mu_t G_z instead of the spring row;
+- the tail corner carries the rest, sliding with the surface's mu_b (or at
+  rest, any tangential force),
+      sum G_z + F_zc = m (a_z + g),   sum G_y + G_yc = m a_y,   G_yc = -+mu_b F_zc,
   a the body's acceleration from the accelerometer (world frame).
 
-For each mu_t of a grid, the sample's unknown rear forces and F_zc follow by
+For each mu_t of a grid, the sample's unknown rear and tail forces follow by
 weighted least squares; what is left over is what that mu_t cannot explain.
-The estimate is the mu_t with the smallest residual summed over the samples,
-its sigma the curvature of that sum scaled by the residual per degree of
-freedom (the weights' scale is not trusted). Signs and frames:
-docs/CONVENTIONS.md.
+The estimate minimises those residuals under a robust loss (estimate()), its
+sigma is the least-squares curvature scaled by the residual per sample. The
+weights (FrictionConfig's *_sigma) set only the rows' relative scale; they
+were set once from the sensors and the leg model, not varied. The forces
+come from the robot's constants (mass, motor model, leg stiffness): the fit is
+as good as those are (docs/MEASUREMENTS.md, "Online toe friction"). Signs:
+mu_t acts against each contact's sliding, as in model.dynamics.
 """
 from __future__ import annotations
 
@@ -52,7 +56,7 @@ ROBUST_ITERATIONS = 5
 
 @dataclass(frozen=True)
 class FrictionConfig:
-    """The online fit's settings (thrust_optimizer's friction_* parameters)."""
+    """The online fit's settings (defaults; not node parameters)."""
 
     mu_min: float = param(0.05, "smallest toe friction the fit considers", "-", 0.0, 5.0, declared=False)
     mu_max: float = param(1.5, "largest toe friction the fit considers", "-", 0.0, 5.0, lo_open=True,
