@@ -7,6 +7,7 @@ import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 
+from rhex_flip.model.params import config_dir
 from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorNode
 from rhex_flip.nodes.duty_mapper import DutyMapperNode
 from rhex_flip.nodes.rhex_sim import RhexSimNode
@@ -122,3 +123,13 @@ def test_the_installed_optimizer_process_answers_ros2_param_set():
         res = p.set("robot.m", 8.0)
         assert not res.successful and "read-only" in res.reason
         assert "next goal" in p.describe("tail_force_margin").description
+
+
+def test_a_node_given_no_surface_file_starts_from_the_prior_and_says_so(capfd):
+    with Harness(ThrustOptimizerNode):
+        pass
+    err = capfd.readouterr().err
+    assert "starting from the prior, linoleum's values (mu_t 0.39" in err and "estimate_friction" in err
+    with Harness(ThrustOptimizerNode, files=[str(config_dir() / "surfaces" / "carpet.yaml")]) as h:
+        assert h.node.surface.mu_t == 0.7
+    assert "prior" not in capfd.readouterr().err

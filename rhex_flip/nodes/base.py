@@ -158,14 +158,27 @@ def declare_robot(node: Node) -> P.RobotParams:
                           read_only=True)
 
 
-def declare_surface(node: Node, default_surface: str = "linoleum") -> P.SurfaceParams:
-    """surface.* (read-only; defaults: config/surfaces/linoleum.yaml).
+PRIOR_SURFACE = "linoleum"   # the surface values a node starts from when it is given none
+
+
+def declare_surface(node: Node, default_surface: str = PRIOR_SURFACE) -> P.SurfaceParams:
+    """surface.* (read-only; defaults: config/surfaces/linoleum.yaml, the prior, and the node says so).
 
     A surface is one unit: parameters that give some surface.* values must give
     all of them (else a file missing mu_t would silently run with linoleum's).
     """
-    return declare_config(node, P.SurfaceParams, read_only=True, complete=True,
-                          defaults=lambda: _file_section(P.surface_path(default_surface), "surface"))
+    prior = []
+
+    def defaults():
+        prior.append(default_surface)
+        return _file_section(P.surface_path(default_surface), "surface")
+    surface = declare_config(node, P.SurfaceParams, read_only=True, complete=True, defaults=defaults)
+    if prior:
+        node.get_logger().warning(
+            f"no surface.* parameters (no config/surfaces file given): starting from the prior, {default_surface}'s "
+            f"values (mu_t {surface.mu_t:g}, mu_b {surface.mu_b:g}, k_r {surface.k_r:g})"
+            + ("; estimate_friction fits mu_t online in Thrust I" if node.get_name() == "thrust_optimizer" else ""))
+    return surface
 
 
 def _file_section(path, section: str) -> dict:
