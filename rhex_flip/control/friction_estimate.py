@@ -33,6 +33,7 @@ mu_t acts against each contact's sliding, as in model.dynamics.
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 from dataclasses import dataclass
 
@@ -112,6 +113,7 @@ class FrictionEstimator:
 
     def reset(self) -> None:
         self.curves: list[np.ndarray] = []   # per sample: its squared weighted residual at each grid mu_t
+        self._estimate: FrictionEstimate | None = None   # estimate() of these curves (a control cycle asks twice)
 
     @property
     def samples(self) -> int:
@@ -136,6 +138,7 @@ class FrictionEstimator:
         if curve is None:
             return False
         self.curves.append(curve)
+        self._estimate = None
         return True
 
     def estimate(self) -> FrictionEstimate:
@@ -144,6 +147,11 @@ class FrictionEstimator:
         least-squares fit; a sample the model does not describe (a toe off the ground for a period, a static
         toe read as sliding) counts logarithmically, not quadratically. Its sigma: the least-squares
         curvature scaled by the residual per sample."""
+        if self._estimate is None:
+            self._estimate = self._fit()
+        return self._estimate
+
+    def _fit(self) -> FrictionEstimate:
         n = self.samples
         if n == 0:
             return FrictionEstimate(math.nan, math.inf, 0, False)
@@ -152,9 +160,11 @@ class FrictionEstimator:
         i = int(np.argmin(total))
         robust = total
         for _ in range(ROBUST_ITERATIONS):
-            scale = max(float(np.median(r[:, i])) / CHI2_1_MEDIAN, 1e-12)
+            scale = max(statistics.median(r[:, i].tolist()) / CHI2_1_MEDIAN, 1e-12)
             robust = np.log1p(r / (CAUCHY_C * CAUCHY_C * scale)).sum(axis=0)
-            i = int(np.argmin(robust))
+            previous, i = i, int(np.argmin(robust))
+            if i == previous:
+                break
         mu, sigma, h = float(self.grid[i]), math.inf, self.cfg.mu_step
         if 0 < i < self.grid.size - 1:
             c0, c1, c2 = robust[i - 1], robust[i], robust[i + 1]
@@ -181,32 +191,33 @@ class FrictionEstimator:
                 sum_z -= s.leg_torque[i] / (l_c[i] * math.cos(g[i]) + mu * (l_c[i] * math.sin(g[i]) + r))
         wf, wt = 1.0 / cfg.force_sigma, 1.0 / cfg.torque_sigma
         wc = 1.0 / (p.motors_per_pair * p.leg_stiffness * cfg.compression_sigma)
-        n = mu.size
-        rows = [np.tile([wf, 0.0, wf, 0.0], (n, 1)), np.tile([0.0, wf, 0.0, wf], (n, 1))]   # z and y balances
+        rows = [[wf, 0.0, wf, 0.0], [0.0, wf, 0.0, wf]]                   # z and y balances
         rhs = [wf * (p.m * (s.acceleration[2] + GRAVITY) - sum_z), wf * (p.m * s.acceleration[0] - mu * sum_z)]
         rear = self.direction(s.toe_speed[0], s.toe_speed_sigma[0]) if c[0] else None
         if c[0]:
             cg, sg = math.cos(g[0]), math.sin(g[0])
-            rows.append(np.tile([wt * l_c[0] * cg, wt * (l_c[0] * sg + r), 0.0, 0.0], (n, 1)))   # rear torque
-            rhs.append(np.full(n, -wt * s.leg_torque[0]))
-            if rear == 0:                                                                    # ... its spring
-                rows.append(np.tile([wc * sg, -wc * cg, 0.0, 0.0], (n, 1)))
+            rows.append([wt * l_c[0] * cg, wt * (l_c[0] * sg + r), 0.0, 0.0])   # the rear leg's torque
+            rhs.append(np.full(mu.size, -wt * s.leg_torque[0]))
+            if rear == 0:                                                    # ... and its spring
+                rows.append([wc * sg, -wc * cg, 0.0, 0.0])
                 spring = p.motors_per_pair * p.leg_stiffness * max(float(np.nan_to_num(s.compression[0])), 0.0)
-                rhs.append(np.full(n, wc * spring))
-        a, b = np.stack(rows, axis=1), np.stack(rhs, axis=1)          # (n, rows, 4), (n, rows)
-        # the free unknowns: x_full = T x
-        cols = []
-        if rear is not None:
-            cols.append(np.stack((np.ones(n), -rear * mu, np.zeros(n), np.zeros(n)), axis=1))   # G_z1 (, G_y1)
-            if rear == 0:
-                cols.append(np.tile([0.0, 1.0, 0.0, 0.0], (n, 1)))
+                rhs.append(np.full(mu.size, wc * spring))
+        a0, b = np.array(rows), np.stack(rhs, axis=1)                    # (rows, 4), (grid, rows)
         tail = self.direction(s.tail_speed, s.tail_speed_sigma)
-        cols.append(np.tile([0.0, 0.0, 1.0, -tail * self.mu_b], (n, 1)))                         # F_zc (, G_yc)
-        if tail == 0:
-            cols.append(np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)))
-        if a.shape[1] <= len(cols):
+        fixed = [[0.0, 0.0, 1.0, -tail * self.mu_b]] + ([[0.0, 0.0, 0.0, 1.0]] if tail == 0 else [])   # F_zc (, G_yc)
+        if rear == 0:
+            fixed += [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]         # G_z1, G_y1
+        unknowns = len(fixed) + (1 if rear else 0)
+        if len(rows) <= unknowns:
             return None
-        a = np.einsum("gnf,gfk->gnk", a, np.stack(cols, axis=2))
+        a_fixed = a0 @ np.array(fixed).T                                 # (rows, k): the columns mu_t leaves alone
+        if not rear:
+            # a matrix the same at every mu_t: residual = |(I - A A+) b|^2, one projection for the grid
+            q = np.eye(len(rows)) - a_fixed @ np.linalg.pinv(a_fixed)
+            return np.einsum("gi,ij,gj->g", b, q, b)
+        # a sliding rear toe: G_y1 = -rear mu_t G_z1, a column per grid point
+        col = a0[:, 0][None, :] - rear * mu[:, None] * a0[:, 1][None, :]   # (grid, rows)
+        a = np.concatenate((col[:, :, None], np.broadcast_to(a_fixed, (mu.size,) + a_fixed.shape)), axis=2)
         x = np.linalg.solve(np.einsum("gnk,gnl->gkl", a, a), np.einsum("gnk,gn->gk", a, b)[:, :, None])[:, :, 0]
         e = np.einsum("gnk,gk->gn", a, x) - b
         return np.einsum("gn,gn->g", e, e)
