@@ -39,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rhex_flip.model import dynamics as dyn
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.motor import duty_from_torque, leg_inertia, torque_from_duty
@@ -190,7 +191,7 @@ class FrictionEstimator:
             if c[i]:
                 sum_z -= s.leg_torque[i] / (l_c[i] * math.cos(g[i]) + mu * (l_c[i] * math.sin(g[i]) + r))
         wf, wt = 1.0 / cfg.force_sigma, 1.0 / cfg.torque_sigma
-        wc = 1.0 / (p.motors_per_pair * p.leg_stiffness * cfg.compression_sigma)
+        wc = 1.0 / (dyn.pair_stiffness(p) * cfg.compression_sigma)
         rows = [[wf, 0.0, wf, 0.0], [0.0, wf, 0.0, wf]]                   # z and y balances
         rhs = [wf * (p.m * (s.acceleration[2] + GRAVITY) - sum_z), wf * (p.m * s.acceleration[0] - mu * sum_z)]
         rear = self.direction(s.toe_speed[0], s.toe_speed_sigma[0]) if c[0] else None
@@ -200,8 +201,7 @@ class FrictionEstimator:
             rhs.append(np.full(mu.size, -wt * s.leg_torque[0]))
             if rear == 0:                                                    # ... and its spring
                 rows.append([wc * sg, -wc * cg, 0.0, 0.0])
-                spring = p.motors_per_pair * p.leg_stiffness * max(float(np.nan_to_num(s.compression[0])), 0.0)
-                rhs.append(np.full(mu.size, wc * spring))
+                rhs.append(np.full(mu.size, wc * dyn.spring_force(p, np.nan_to_num(s.compression[0]))))
         a0, b = np.array(rows), np.stack(rhs, axis=1)                    # (rows, 4), (grid, rows)
         tail = self.direction(s.tail_speed, s.tail_speed_sigma)
         fixed = [[0.0, 0.0, 1.0, -tail * self.mu_b]] + ([[0.0, 0.0, 0.0, 1.0]] if tail == 0 else [])   # F_zc (, G_yc)

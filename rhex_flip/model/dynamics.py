@@ -307,6 +307,16 @@ def stuck_rear_toe(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot,
 SPRING_NAMES = ("alpha_dd", "F_zc", "y_t_dd")
 
 
+def pair_stiffness(robot: RobotParams) -> float:
+    """[N/m] a leg pair's radial stiffness: n legs of leg_stiffness side by side."""
+    return robot.motors_per_pair * robot.leg_stiffness
+
+
+def spring_force(robot: RobotParams, compression: float) -> float:
+    """[N] the radial force C = n k max(delta, 0) a pair's compressed legs carry (a leg pushes, never pulls)."""
+    return pair_stiffness(robot) * max(float(compression), 0.0)
+
+
 def spring_loaded(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, gamma, in_contact, compression,
                   stuck_rear: bool, sliding: Sliding = OPERATING_REGION) -> Affine:
     """The tail-down body with each touching leg's spring force known: [alpha_dd, F_zc, y_t_dd](tau).
@@ -344,7 +354,7 @@ def spring_loaded(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, 
             continue
         g = float(gamma[i])
         cg, sg = math.cos(g), math.sin(g)
-        c_i = robot.motors_per_pair * robot.leg_stiffness * max(float(delta[i]), 0.0)
+        c_i = spring_force(robot, delta[i])
         if i == 0 and stuck_rear:
             l_c = robot.l - r - float(delta[i])
             det = l_c + r * sg

@@ -45,7 +45,12 @@ def pair_torque_limits(p: RobotParams, phi_dot_pairs, v_s, scale=(1.0, 1.0, 1.0)
     return lo * s, hi * s
 
 
+def rotor_armature(p: RobotParams) -> float:
+    """Rotor inertia reflected to the hip, J_r / m_g^2 [kg m^2]."""
+    return p.rotor_inertia / (p.m_g * p.m_g)
+
+
 def leg_inertia(p: RobotParams) -> float:
-    """What one motor turns with its leg swinging free [kg m^2]: the rotor reflected through the gearbox,
-    J_r / m_g^2, and the leg, a uniform rod about its hip, m_leg l^2 / 3."""
-    return p.rotor_inertia / (p.m_g * p.m_g) + p.leg_mass * p.l * p.l / 3.0
+    """What one motor turns with its leg swinging free [kg m^2]: the rotor armature and the leg, a uniform
+    rod about its hip, m_leg l^2 / 3."""
+    return rotor_armature(p) + p.leg_mass * p.l * p.l / 3.0

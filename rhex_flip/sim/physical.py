@@ -14,7 +14,7 @@ import numpy as np
 
 from rhex_flip import suite
 from rhex_flip.model.kinematics import touch_angle, wrap
-from rhex_flip.model.motor import torque_from_duty
+from rhex_flip.model.motor import rotor_armature, torque_from_duty
 from rhex_flip.model.params import RobotParams
 
 HIP_NAMES = suite.HIP_NAMES
@@ -105,8 +105,8 @@ def body_inertia(p: RobotParams) -> tuple[float, float, float]:
 
 
 def hip_armature(p: RobotParams) -> float:
-    """Rotor inertia reflected to the hip, J_r / m_g^2 [kg m^2] (joint armature)."""
-    return p.rotor_inertia / (p.m_g * p.m_g)
+    """The hip joint's armature: the rotor inertia reflected to the hip (model.motor.rotor_armature)."""
+    return rotor_armature(p)
 
 
 # --- Leg damping from the paper's front-leg impact ------------------------

@@ -104,7 +104,8 @@ CSV_FIELDS = ("scenario", "surface", "controller", "plant", "fault", "mu_t", "tr
               "tail_lift_median", "tail_lift_max", "tail_down", "tail_known",
               "stick_delay_median", "stick_delay_min", "stick_delay_max", "stick_known", "stick_on_time",
               *(f"{q}_{k + 1}" for k in range(SHOWN_THRUSTS) for q in ("apex", "energy")),
-              "mu_t_estimate_mean", "mu_t_estimate_min", "mu_t_estimate_max", "mu_t_estimated", "wall_time_mean", "paper_mu_t", "paper_success", "paper_thrusts", "paper_note")
+              "mu_t_estimate_mean", "mu_t_estimate_min", "mu_t_estimate_max", "mu_t_estimated",
+              "wall_time_mean", "paper_mu_t", "paper_success", "paper_thrusts", "paper_note")
 
 
 def write_csv(rows: list[dict], path: Path) -> Path:

@@ -15,7 +15,10 @@ geometry_msgs/Vector3 gyro_bias   # [rad/s] estimated gyro bias in base_link (RE
 
 # Body (COM) velocity in the world frame, the accelerometer integrated since the last rest
 # (zero at rest; rhex_flip.control.inertial_velocity), and its 1-sigma per axis from the IMU data sheet.
-geometry_msgs/Vector3 acceleration  # [m/s^2] COM acceleration in the world frame (the specific force less its value at rest)
 geometry_msgs/Vector3 velocity   # [m/s]
 float64 velocity_sigma           # [m/s]
 bool at_rest                     # the IMU has been still for rest_time: bias learnt, velocity zeroed
+
+# Body (COM) acceleration in the world frame: the specific force less its value at rest (what the velocity
+# integrates).
+geometry_msgs/Vector3 acceleration  # [m/s^2]
