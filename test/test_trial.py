@@ -211,6 +211,49 @@ def test_the_linger_ends_after_flip_past_the_final_state_whenever_the_result_arr
     assert client.t == pytest.approx(1.550)
 
 
+def test_a_result_that_never_comes_gives_way_to_the_final_flip_state_after_the_grace(monkeypatch):
+    """In real time on a slow machine the action's answers came seconds late or never while the topics flowed
+    (CI: the robot flipped, 'stopped before the result'). The attempt's final FlipState stands in after
+    RESULT_GRACE, with its thrusts, max pitch and a duration from the sample before the attempt left IDLE;
+    states from before the goal went out belong to no verdict, and a result that came wins."""
+    from types import SimpleNamespace
+
+    from rclpy.task import Future
+
+    from rhex_flip.trial import runner
+    from rhex_flip_msgs.msg import FlipState
+    with RosContext() as ctx:
+        client = runner._Client(ctx, None)
+
+        def state(t, phase, thrusts=0, max_pitch=0.0):
+            m = FlipState(phase=phase, thrust_count=thrusts, max_pitch=max_pitch)
+            m.header.stamp = Time(sec=int(t), nanosec=round((t % 1) * 1e9))
+            client.on_state(m)
+        state(0.4, FlipState.IDLE)
+        state(0.5, FlipState.ABORTED, 1, 0.9)   # an earlier attempt's end
+        state(0.9, FlipState.IDLE)
+        goal = runner._Goal(client, None, TrialOptions(), None)
+        client.expect_attempt()
+        goal.goal_future = Future()             # sent, never answered
+        assert goal._verdict_from_state() is None
+        state(0.998, FlipState.IDLE)
+        for t, phase in ((1.0, FlipState.START), (1.2, FlipState.THRUST_I)):
+            state(t, phase, 1)
+        state(1.556, FlipState.FLIPPED, 1, 1.43)
+        assert goal._verdict_from_state() is None           # within the grace
+        monkeypatch.setattr(runner, "RESULT_GRACE", 0.0)
+        verdict = goal._verdict_from_state()
+        assert verdict.result.success and verdict.result.thrusts == 1
+        assert verdict.result.max_pitch == pytest.approx(1.43)
+        assert verdict.result.duration == pytest.approx(1.556 - 0.998)
+        assert "verdict from rhex/flip_state" in verdict.result.message
+        goal.result_future = Future()
+        goal.result_future.set_result(SimpleNamespace(result="the server's"))
+        assert goal._verdict_from_state() is None
+        assert goal._await_result().result == "the server's"
+        client.destroy_node()
+
+
 def test_a_start_service_that_never_answers_ends_the_trial_with_its_name():
     """rhex_sim frozen before its start (SIGSTOP) answers no rhex_sim/start: the call gives up, named."""
     from std_srvs.srv import Trigger

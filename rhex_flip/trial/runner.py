@@ -125,6 +125,10 @@ class _Client(Node):
         self.auto_start: float | None = None   # [s] the first sample of an autonomous attempt (auto_right)
         self.auto_end: FlipState | None = None   # its last state (FLIPPED or ABORTED)
         self.t_final: float | None = None   # [s] stamp of the latest entry into FLIPPED or ABORTED
+        self.final: FlipState | None = None   # that state, since the goal was sent
+        self.wall_final = 0.0                 # [s] monotonic time it came
+        self.t_attempt: float | None = None   # [s] stamp of the last state before the attempt left IDLE
+        self.t_state: float | None = None     # [s] stamp of the latest FlipState
         self.friction: tuple[float, float] | None = None   # the last FlipState's (mu_t_estimate, mu_t_sigma)
         self.peak_energy = -math.inf
         self.t = -math.inf
@@ -166,12 +170,28 @@ class _Client(Node):
                 self.auto_start = self.trial_time(stamp_ns(m.header.stamp))
             if phase in (Phase.FLIPPED, Phase.ABORTED) and self.auto_end is None:
                 self.auto_end = m
+        t = self.trial_time(stamp_ns(m.header.stamp))
         if phase != self.phase:
             if phase in (Phase.FLIPPED, Phase.ABORTED):
-                self.t_final = self.trial_time(stamp_ns(m.header.stamp))
+                self.t_final, self.final, self.wall_final = t, m, time.monotonic()
+            elif self.phase == Phase.IDLE and self.t_attempt is None:
+                self.t_attempt = self.t_state if self.t_state is not None else t
             self.phase = phase
             if self.progress:
                 self.progress(phase.name, m.max_pitch, m.thrust_count, self.t)
+        self.t_state = t
+
+    def expect_attempt(self):
+        """A goal goes out: the attempt's states are to come (those before belong to no goal of this one)."""
+        self.t_final = self.final = self.t_attempt = None
+
+    def result_from_state(self):
+        """The verdict of the attempt's final FlipState as a SelfRight.Result (what the server's result
+        says: FLIPPED or ABORTED, its thrusts and max pitch; the duration from the sample before it began)."""
+        start = self.t_attempt if self.t_attempt is not None else self.t_final
+        return state_verdict(self.final, self.t_final - start,
+                             f"verdict from rhex/flip_state: the action's result did not come within "
+                             f"{RESULT_GRACE:g} s")
 
     def pitch_error(self) -> float | None:
         common = self.truth.keys() & self.attitude.keys()
@@ -410,6 +430,13 @@ def waited_on(client) -> str:
     return "duty_mapper or rhex_sim (the newest sample was answered up to rhex/hip_torque)"
 
 
+def state_verdict(m: FlipState, duration: float, how: str):
+    """A final FlipState (FLIPPED or ABORTED) as the SelfRight.Result a goal's server would send."""
+    flipped = m.phase == FlipState.FLIPPED
+    return SelfRight.Result(success=flipped, thrusts=m.thrust_count, max_pitch=m.max_pitch, duration=duration,
+                            message=f"{'flipped' if flipped else 'aborted'} ({how})")
+
+
 class _Autonomous:
     """No goal: wait for the attempt thrust_optimizer's auto_right starts, and its end (FLIPPED or ABORTED),
     or sim_timeout after the delay it should have taken; the verdict is a SelfRight.Result as a goal's."""
@@ -422,10 +449,7 @@ class _Autonomous:
         end = c.auto_end
         if end is not None:
             t_end = c.trial_time(stamp_ns(end.header.stamp))
-            flipped = end.phase == FlipState.FLIPPED
-            return _Finished(SelfRight.Result(
-                success=flipped, thrusts=end.thrust_count, max_pitch=end.max_pitch,
-                duration=t_end - c.auto_start, message=f"{'flipped' if flipped else 'aborted'} (auto_right)"))
+            return _Finished(state_verdict(end, t_end - c.auto_start, "auto_right"))
         if c.auto_start is None and c.t > opts.rest_before_goal + opts.sim_timeout:
             raise TrialError(f"auto_right started no flip in {c.t:.1f} s of sim time (robot not at rest on its "
                              f"back?)")
@@ -436,6 +460,7 @@ class _Autonomous:
 
 FINAL_STATUS = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
 RESULT_RETRY = 1.0   # [s] of wall time
+RESULT_GRACE = 3.0   # [s] of wall time after the final FlipState before its verdict stands in for the result
 
 
 class _Goal:
@@ -455,7 +480,7 @@ class _Goal:
     def turn(self):
         """One turn of the drive loop, after a spin: the kill plan, then the goal's next step."""
         self._follow_kill_plan()
-        for step in (self._recover_lost_goal, self._await_result, self._await_acceptance):
+        for step in (self._recover_lost_goal, self._verdict_from_state, self._await_result, self._await_acceptance):
             verdict = step()
             if verdict is not None:
                 return verdict
@@ -488,6 +513,19 @@ class _Goal:
         self.lost, self.next_try = False, client.t
         return None
 
+    def _verdict_from_state(self):
+        """The final FlipState's verdict once RESULT_GRACE of wall time has passed without the result (or the
+        acceptance): in real time on a slow 2-core machine the action's service answers came seconds late or
+        never while the topics kept flowing (the robot flipped, the status said SUCCEEDED)."""
+        client = self.client
+        if self.goal_future is None or client.final is None or self.lost:
+            return None
+        if self.result_future is not None and self.result_future.done():
+            return None
+        if time.monotonic() - client.wall_final > RESULT_GRACE:
+            return _Finished(client.result_from_state())
+        return None
+
     def _await_result(self):
         """The result; asked for again once the goal's status is final and no answer came within
         RESULT_RETRY of wall time (a service response can be lost while the server's writer has not yet
@@ -515,7 +553,6 @@ class _Goal:
         if handle.accepted:
             self.handle, self.result_asked = handle, time.monotonic()
             self.result_future, self.t_goal = handle.get_result_async(), client.t
-            client.t_final = None   # this goal's final state is to come
             if not opts.realtime:
                 _call(client, self.executor, client.start, self.killer.procs)  # resume the paused simulator
             return _WAIT
@@ -535,6 +572,7 @@ class _Goal:
             if self.next_try is not None and client.t > t_first + 5.0:
                 raise TrialError("the self_right goal was refused for 5 s of sim time (robot not at rest?)")
             goal = SelfRight.Goal(controller=opts.controller, max_thrusts=opts.max_thrusts)
+            client.expect_attempt()
             self.goal_future = client.action.send_goal_async(goal)
 
 
