@@ -9,7 +9,8 @@ runs rhex_sim and flip_controller (the robot's set-up: hardware driver and the
 composed controller) as two processes. A bench node
 subscribes imu/data_raw and motor/duty; MotorDuty.header.stamp is the stamp
 of the IMU sample it answers, so the latency of a sample is the receipt time
-of its duty here minus its stamp (both the system clock). After 1 s a
+of its duty here minus its stamp (both the system clock). The window opens
+once a first duty has come (the chain's endpoints matched). After 1 s a
 SelfRight goal is sent (retried until accepted), so the run holds a flip:
 the LP cycles are in the figures, the rest is the robot standing.
 
@@ -104,8 +105,10 @@ class _Bench:
         self.start = self.node.create_client(Trigger, "rhex_sim/start")
         self.action = ActionClient(self.node, SelfRight, "self_right")
         self.recording = False
+        self.answered = False   # a duty has come: the chain from the simulator to the duty mapper is matched
 
     def on_duty(self, m: MotorDuty):
+        self.answered = True
         if self.recording:
             self.duty.setdefault(stamp_ns(m.header.stamp), time.time_ns())
 
@@ -113,6 +116,9 @@ class _Bench:
         for st in m.status:
             if st.name.startswith("rhex_sim:"):
                 self.late_ticks = int({kv.key: kv.value for kv in st.values}.get("late_ticks", 0))
+
+
+CHAIN_TIMEOUT = 60.0   # [s] for the first answer: matching the chain's endpoints took over 3 s on a loaded machine
 
 
 def _spin_for(executor, seconds: float, until=lambda: False):
@@ -130,6 +136,8 @@ def _measure(executor, bench: _Bench, duration: float, pids: dict, setup: str, s
     _spin_for(executor, 0.5)  # let the remaining matching finish
     fut = bench.start.call_async(Trigger.Request())
     _spin_for(executor, 10.0, fut.done)
+    if not _spin_for(executor, CHAIN_TIMEOUT, lambda: bench.answered):
+        raise RuntimeError(f"{setup}: no duty answered the simulator's samples within {CHAIN_TIMEOUT:g} s")
     _spin_for(executor, 0.2)
     late0 = bench.late_ticks if sim_node is None else sim_node.diag.counters.get("late_ticks", 0)
     cpu0 = {n: cpu_seconds(p) for n, p in pids.items()}
@@ -325,6 +333,8 @@ def _measure_floor(duration: float, procs: dict) -> Result:
             raise RuntimeError("floor: the stand-in nodes did not come up")
         _spin_for(executor, 1.0)
         node.create_timer(PERIOD_NS * 1e-9, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if not _spin_for(executor, CHAIN_TIMEOUT, lambda: bool(duty)):
+            raise RuntimeError(f"floor: no duty answered the samples within {CHAIN_TIMEOUT:g} s")
         _spin_for(executor, 1.0)
         pids = {n: p.pid for n, p in procs.items()}
         pids["rhex_sim stand-in (this process)"] = os.getpid()
