@@ -124,3 +124,13 @@ def test_a_robot_moved_while_at_rest_is_relevelled_and_drift_is_corrected_gently
     pitches = [est.update(*imu_samples(UPSIDE_DOWN, (0, 0, 0)), DT).pitch for _ in range(600)]
     assert est.relevels == 0 and abs(pitches[-1]) < 1e-3
     assert max(abs(a - b) for a, b in zip(pitches, pitches[1:])) < 0.2 * 0.06
+
+
+def test_the_level_pitch_is_the_level_attitudes_pitch():
+    """quat.level_pitch, the closed form the estimator's rest check uses, equals the pitch of
+    level_with_heading's attitude, also with the nose near vertical and upside down."""
+    rng = np.random.default_rng(7)
+    ups = list(rng.normal(size=(500, 3))) + [np.array(v) for v in
+                                             ((1.0, 0.0, 1e-9), (-1.0, 1e-3, 0.0), (0.0, 0.0, -1.0), (0.3, 0.0, -9.8))]
+    for up in ups:
+        assert quat.level_pitch(up) == pytest.approx(quat.paper_pitch(quat.level_with_heading(up)), abs=1e-8)

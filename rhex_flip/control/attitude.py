@@ -170,7 +170,7 @@ class AttitudeEstimator:
                 # on a flat belly but reads a propping, compressed leg high (1 cm over the 0.47 m lever
                 # is 0.02 rad): trust it only where it agrees with the accelerometer's own tilt that closely
                 # (not with the estimate, which a slowly moving leg would otherwise ratchet away).
-                tilt = quat.paper_pitch(quat.level_with_heading(self._accel_lp))
+                tilt = quat.level_pitch(self._accel_lp)
                 if abs(math.remainder(kinematic_pitch - tilt, 2.0 * math.pi)) <= self._rest_window:
                     reset = self.reset_pitch(kinematic_pitch)
             elif self._since_impact <= cfg.reset_hold and not self._impact_reset_done:

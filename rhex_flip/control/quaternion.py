@@ -122,6 +122,14 @@ def level_with_heading(up_body) -> np.ndarray:
     return from_matrix(np.vstack([x, y, z]))
 
 
+def level_pitch(up_body) -> float:
+    """paper_pitch(level_with_heading(up_body)) in closed form: the nose heads horizontally forward, so its
+    pitch is the angle whose sine is the nose's share of up (~100 us less a call, once per sample at rest)."""
+    x, y, z = _floats(up_body)
+    norm = math.sqrt(x * x + y * y + z * z)
+    return math.asin(max(-1.0, min(1.0, x / norm)))
+
+
 def paper_pitch(q) -> float:
     """The paper's alpha: the nose direction's angle above the horizontal in the x-z plane."""
     n = _rotated(_floats(q), (1.0, 0.0, 0.0))

@@ -146,7 +146,11 @@ def pitch_from_leg(p: RobotParams, leg: int, phi: float) -> float | None:
     """
     if leg not in (0, 1, 2):
         raise ParameterError(f"input 'leg' = {leg!r} must be 0 (rear), 1 (middle) or 2 (front)")
-    phi = check("phi", phi)
+    return _pitch_from_leg(p, leg, check("phi", phi))
+
+
+def _pitch_from_leg(p: RobotParams, leg: int, phi: float) -> float | None:
+    """pitch_from_leg on checked input, in Python floats (the estimator calls it three times a sample)."""
     reach, r = p.l - p.toe_radius, p.toe_radius
     a_coef = p.d + p.leg_offsets[leg] - reach * math.sin(phi)
     b_coef = p.h + reach * math.cos(phi)
@@ -157,7 +161,8 @@ def pitch_from_leg(p: RobotParams, leg: int, phi: float) -> float | None:
     s = math.asin(r / norm)
     for alpha in (s - base, math.pi - s - base):
         alpha = math.remainder(alpha, 2.0 * math.pi)
-        if 0.0 <= alpha <= 0.5 * math.pi and 0.0 < float(toe_angles(alpha, phi)) < math.pi:
+        gamma = math.pi - (math.pi - (1.5 * math.pi - alpha - phi)) % _TWO_PI   # toe_angles(alpha, phi)
+        if 0.0 <= alpha <= 0.5 * math.pi and 0.0 < gamma < math.pi:
             return alpha
     return None
 
@@ -193,6 +198,6 @@ def pair_angles(hip_angle6) -> np.ndarray:
 
 def pitch_from_legs(p: RobotParams, hip_angle6) -> float | None:
     """Pitch with the tail and the highest-propping toe on the ground (the estimator's reset), or None."""
-    pair = pair_angles(hip_angle6)
-    values = [a for a in (pitch_from_leg(p, i, float(pair[i])) for i in range(3)) if a is not None]
+    pair = pair_angles(hip_angle6).tolist()
+    values = [a for a in (_pitch_from_leg(p, i, pair[i]) for i in range(3)) if a is not None]
     return max(values) if values else None
