@@ -108,6 +108,18 @@ def check(name: str, value, lo: float = -INF, hi: float = INF, *, lo_open: bool 
     return v
 
 
+def all_finite(*groups) -> bool:
+    """Every value of every group (numbers, or sequences and arrays of them) is finite: the nodes check each
+    message, and np.all(np.isfinite(...)) costs ~5 us a call on a handful of values."""
+    for g in groups:
+        if isinstance(g, (int, float)):
+            if not math.isfinite(g):
+                return False
+        elif not all(map(math.isfinite, g.tolist() if isinstance(g, np.ndarray) else g)):
+            return False
+    return True
+
+
 def vector(name: str, value, n: int = 3, lo: float = -INF, hi: float = INF) -> np.ndarray:
     """``value`` as a finite float array of shape (n,) within [lo, hi], else ParameterError (model inputs)."""
     if type(value) is np.ndarray and value.dtype == np.float64:

@@ -69,6 +69,7 @@ EXECUTABLES = {
     "model_bench": "rhex_flip.bench.model_bench:main",
     "sim_bench": "rhex_flip.bench.sim_bench:main",
     "latency_bench": "rhex_flip.bench.latency_bench:main",
+    "shell_bench": "rhex_flip.bench.shell_bench:main",
     "open_loop_tuning": "rhex_flip.bench.open_loop_tuning:main",
 }
 

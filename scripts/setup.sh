@@ -53,7 +53,7 @@ if [ "$MODE" = wheels ]; then
 fi
 
 # --- 3. colcon build (messages first; Python sources are symlinked) ---------
-build_inputs=$( (find rhex_flip_msgs config resource -type f; ls package.xml setup.py setup.cfg colcon_defaults.yaml) | LC_ALL=C sort)
+build_inputs=$( (find rhex_flip_msgs config resource -type f; ls package.xml setup.py setup.cfg colcon_defaults.yaml rhex_flip/suite.py) | LC_ALL=C sort)   # suite.py: the executables
 build_key="$deps_key-$(hash_of $build_inputs)-$(echo "$build_inputs" | sha256sum | cut -c1-16)"
 if [ "$(cat "$ROOT/install/.rhex_build" 2>/dev/null)" != "$build_key" ]; then
   log "colcon build"

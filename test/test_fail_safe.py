@@ -116,7 +116,8 @@ def test_optimizer_killed_mid_thrust_zeroes_the_motors_within_20ms_and_the_bag_s
     # the old optimizer's last command, and the mapper's answers after it, up to the restart
     last_cmd = max(k for k in torque_msgs if k < t_restart)
     assert last_cmd >= t_kill - 10**7  # it died while thrusting
-    assert np.any(duty[last_cmd].duty)  # the thrust was on
+    last_duty = max(k for k in duty if k <= last_cmd)   # its answer (a recorder on a loaded machine missed one)
+    assert last_cmd - last_duty <= 10**7 and np.any(duty[last_duty].duty)  # the thrust was on
     after = sorted(k for k in duty if last_cmd < k < t_restart)
     zeros = [k for k in after if not np.any(duty[k].duty)]
     assert zeros, "the duty mapper never zeroed the motors"

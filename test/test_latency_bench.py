@@ -46,3 +46,13 @@ def test_latency_bench_composed_runs_the_sim_and_flip_controller():
     assert r["setup"].startswith("2 processes")
     assert_ran(r)
     assert {"rhex_sim", "flip_controller"} <= set(r["cpu_percent"])
+
+
+def test_shell_bench_times_the_composed_nodes_without_dds():
+    """The four controller nodes on one LocalBus, handed samples directly: it runs and prints both figures
+    (how fast is the benchmark's business)."""
+    out = subprocess.run([sys.executable, "-m", "rhex_flip.bench.shell_bench", "--samples", "50", "--blocks", "1"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = [ln for ln in out.stdout.splitlines() if "us per sample" in ln]
+    assert [ln.split()[0] for ln in lines] == ["paced", "back"], out.stdout

@@ -5,8 +5,10 @@ nodes.base.declare_config declares the node parameters from them and validates s
 values against them.
 """
 import dataclasses
+import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 
@@ -135,3 +137,13 @@ def test_the_parameter_docs_list_every_parameter_the_node_declares(node_class):
     documented |= {n for n in declared if n.split(".")[0] in groups}
     assert declared == documented
     assert any(n.startswith("robot.") for n in declared)
+
+
+def test_all_finite_takes_numbers_sequences_and_arrays_and_finds_any_nan_or_inf():
+    import array
+
+    from rhex_flip.spec import all_finite
+    assert all_finite(1.0, 2, [0.5, -3.0], (True, 1e300), np.zeros(6), array.array("d", [1.0]))
+    assert all_finite()
+    for bad in (math.nan, [1.0, math.inf], (0.0, -math.inf), np.array([0.0, np.nan])):
+        assert not all_finite(0.0, bad)

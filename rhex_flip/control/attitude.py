@@ -16,7 +16,7 @@ import numpy as np
 
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams
-from rhex_flip.spec import param, validate
+from rhex_flip.spec import all_finite, param, validate
 
 from . import quaternion as quat
 from .inertial_velocity import InertialVelocity
@@ -132,7 +132,7 @@ class AttitudeEstimator:
         """
         gyro = np.asarray(gyro, dtype=float)
         accel = np.asarray(accel, dtype=float)
-        if gyro.shape != (3,) or accel.shape != (3,) or not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+        if gyro.shape != (3,) or accel.shape != (3,) or not all_finite(gyro, accel):
             raise ValueError("gyro and accel must be 3 finite values each")
         if not (math.isfinite(dt) and 0.0 < dt < 0.1):
             raise ValueError(f"dt = {dt} s is outside (0, 0.1)")

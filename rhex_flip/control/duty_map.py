@@ -13,6 +13,7 @@ import numpy as np
 
 from rhex_flip.model.motor import duty_from_torque
 from rhex_flip.model.params import RobotParams
+from rhex_flip.spec import all_finite
 
 N_MOTORS = 6
 
@@ -57,7 +58,7 @@ class DutyMapper:
         tau = np.asarray(motor_torque, dtype=float)
         if tau.shape != (N_MOTORS,):
             return self._reject("rejected_torque", f"torque command has {tau.size} entries, expected 6")
-        if not np.all(np.isfinite(tau)):
+        if not all_finite(tau):
             return self._reject("rejected_torque", "torque command holds NaN or Inf")
         self._tau, self._tau_t = tau, t
         return True
@@ -65,7 +66,7 @@ class DutyMapper:
     def set_hip_speeds(self, velocity, t: float) -> bool:
         """Hip speeds phi_dot [rad/s] in hip order, measured at time t."""
         v = np.asarray(velocity, dtype=float)
-        if v.shape != (N_MOTORS,) or not np.all(np.isfinite(v)):
+        if v.shape != (N_MOTORS,) or not all_finite(v):
             return self._reject("rejected_joint_state", "joint state velocity is not 6 finite values")
         self._speed, self._speed_t = v, t
         return True

@@ -20,7 +20,7 @@ import numpy as np
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import RobotParams
-from rhex_flip.spec import param, validate
+from rhex_flip.spec import all_finite, param, validate
 
 from .flip_types import DONE_PHASES, POSING_PHASES, THRUST_PHASES, Measurement, Phase, ThrustCommand, ThrustPolicy
 
@@ -244,7 +244,7 @@ class FlipMachine:
             if not active.any() or not self.cfg.push_after_flip or m.pitch < self.tip_over_pitch:
                 return np.zeros(6), None
             cmd = self.policy.thrust(m, active, Phase.FLIPPED)
-            if cmd.ok and np.all(np.isfinite(cmd.pair_torque)):
+            if cmd.ok and all_finite(cmd.pair_torque):
                 pair = np.where(active, cmd.pair_torque / 2.0, 0.0)
             else:
                 pair = np.where(active, -self.cfg.reach_torque, 0.0)
@@ -364,7 +364,7 @@ class FlipMachine:
             return np.repeat(np.where(reach, -self.cfg.reach_torque, 0.0), 2), None
         cmd = self.policy.thrust(m, active, phase)
         self._stall(m, ok=cmd.ok)
-        if not cmd.ok or not np.all(np.isfinite(cmd.pair_torque)):
+        if not cmd.ok or not all_finite(cmd.pair_torque):
             # No consistent model or empty T(q) (e.g. a toe that the kinematics
             # still counts as down has left the ground): command nothing this
             # cycle. The legs coast; a PD hold would brake legs spinning at tens
@@ -417,7 +417,7 @@ class FlipMachine:
 
     def _limit(self, torque: np.ndarray, m: Measurement) -> np.ndarray:
         """Clamp to the motor limits (14) at the present speed; non-finite -> 0."""
-        if not math.isfinite(m.battery_voltage) or not np.all(np.isfinite(m.hip_speed)):
+        if not math.isfinite(m.battery_voltage) or not all_finite(m.hip_speed):
             return np.zeros(6)
         torque = np.where(np.isfinite(torque), torque, 0.0)
         lo, hi = motor_torque_limits(self.robot, m.hip_speed, m.battery_voltage)

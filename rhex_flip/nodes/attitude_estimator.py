@@ -19,7 +19,7 @@ from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, dec
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
-from rhex_flip.spec import param, validate
+from rhex_flip.spec import all_finite, param, validate
 from rhex_flip_msgs.msg import Attitude
 
 NOMINAL_DT = 0.002
@@ -72,7 +72,7 @@ class AttitudeEstimatorNode(Node):
         """Pitch with the tail and the highest-propping toe on the ground (None if unknown)."""
         if joints is None:
             return None
-        if len(joints.position) != 6 or not np.all(np.isfinite(joints.position)):
+        if len(joints.position) != 6 or not all_finite(joints.position):
             self.diag.error(f"joint state with {len(joints.position)} positions or non-finite ones: "
                             "no kinematic pitch", "rejected_joint_state")
             return None

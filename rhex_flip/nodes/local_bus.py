@@ -56,6 +56,12 @@ class LocalBus:
             callbacks = self._outside[name] = [callback]
             node.create_subscription(msg_type, topic, lambda msg: [cb(msg) for cb in callbacks], qos)
 
+    def deliver(self, topic: str, msg, node) -> None:
+        """Hand msg of an outside topic (resolved in node's namespace) to the process's subscribers, as its one
+        DDS subscription would (shell_bench: the nodes' cost without DDS)."""
+        for callback in self._outside[node.resolve_topic_name(topic)]:
+            callback(msg)
+
 
 def publisher(node, bus: LocalBus | None, msg_type, topic: str, qos):
     """A publisher through the process's bus, or a plain one without."""

@@ -28,7 +28,7 @@ from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, dec
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
-from rhex_flip.spec import ParameterError, check_field, param, validate
+from rhex_flip.spec import ParameterError, all_finite, check_field, param, validate
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque, ToeContact
 
@@ -155,8 +155,7 @@ class ThrustOptimizerNode(Node):
                         toe_speed=np.asarray(c.toe_speed, float), toe_speed_sigma=np.asarray(c.toe_speed_sigma, float),
                         velocity=np.array((att.velocity.x, att.velocity.y, att.velocity.z)),
                         velocity_sigma=att.velocity_sigma)
-        values = np.concatenate(([m.pitch, m.pitch_rate, m.pitch_acceleration, m.battery_voltage], m.hip_angle, m.hip_speed))
-        if not np.all(np.isfinite(values)):
+        if not all_finite((m.pitch, m.pitch_rate, m.pitch_acceleration, m.battery_voltage), m.hip_angle, m.hip_speed):
             self.diag.error("non-finite attitude, joint state or battery: zero torque", "rejected_nonfinite")
             return None
         now = self.now()

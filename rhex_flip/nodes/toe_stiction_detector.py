@@ -6,7 +6,6 @@ the optimizer's contact model): from the toe speed the kinematic chain gives
 (stiction_method kinematic, the default) or the paper's pitch-acceleration
 rise (acceleration).
 """
-import numpy as np
 import rclpy  # noqa: F401
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -17,6 +16,7 @@ from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, dec
 from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampOrder, StampSync
+from rhex_flip.spec import all_finite
 from rhex_flip_msgs.msg import Attitude, ToeContact
 
 NOMINAL_DT = 0.002   # [s] the IMU period: the encoder velocity's time base when stamps are not consecutive
@@ -53,8 +53,7 @@ class ToeStictionDetectorNode(Node):
         v = att.velocity
         values = (att.pitch, att.pitch_rate, att.pitch_acceleration, v.x, v.y, v.z, att.velocity_sigma)
         if joints is None or len(joints.position) != 6 or len(joints.velocity) != 6 \
-                or not np.all(np.isfinite(joints.position)) or not np.all(np.isfinite(joints.velocity)) \
-                or not np.all(np.isfinite(values)):
+                or not all_finite(joints.position, joints.velocity, values):
             self.diag.error("attitude or joint state missing or not finite: no contact estimate", "rejected_input")
             return
         stamp = stamp_ns(att.header.stamp)
