@@ -7,5 +7,11 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def clock_ns(clock) -> int:
+    """A node's clock (rclpy ROSClock) now, in ns: without sim time that is the system clock, read directly
+    (rclpy's Clock.now costs ~7 us, and the nodes and the recorder read it several times a sample)."""
+    return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
+
+
 def wall_ns() -> int:
     return time.monotonic_ns()

@@ -43,6 +43,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from rhex_flip import suite
 from rhex_flip.nodes.base import make_executor, spin
+from rhex_flip.nodes.clock_utils import clock_ns
 from rhex_flip.trial.bag_io import message_definition
 
 SUITE_TOPICS = suite.TOPICS   # relative names resolve in the node's namespace
@@ -130,7 +131,7 @@ class BagRecorder:
             message_class(msgtype), topic, partial(self._on_message, conn), qos, raw=True))
 
     def _on_message(self, conn, data: bytes):
-        stamp = self._clock.now().nanoseconds
+        stamp = clock_ns(self._clock)   # rclpy's Clock.now was a tenth of a real-time trial process's time
         # Sim time before the first /clock reads 0: keep the last stamp (log times never go back to 0).
         stamp = stamp if stamp > 0 else self._last_stamp
         with self._lock:
