@@ -9,7 +9,7 @@ def stamp_ns(stamp) -> int:
 
 def clock_ns(clock) -> int:
     """A node's clock (rclpy ROSClock) now, in ns: without sim time that is the system clock, read directly
-    (rclpy's Clock.now costs ~7 us, and the nodes and the recorder read it several times a sample)."""
+    (rclpy's Clock.now costs ~7 us; the recorder reads it once a message)."""
     return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
 
 

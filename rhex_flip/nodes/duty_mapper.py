@@ -22,7 +22,7 @@ from rhex_flip.control.duty_map import DutyMapper
 from rclpy.clock import Clock, ClockType
 
 from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_scheduling, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
-from rhex_flip.nodes.clock_utils import clock_ns, stamp_ns, wall_ns
+from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import StampedHistory, StampOrder, StampSync
 from rhex_flip.spec import param, validate
@@ -71,7 +71,7 @@ class DutyMapperNode(Node):
         return ""
 
     def now(self) -> float:
-        return clock_ns(self.get_clock()) * 1e-9
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def on_command(self, msgs, exact):
         self._had_command = True

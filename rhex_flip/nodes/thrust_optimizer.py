@@ -25,7 +25,7 @@ from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.start_gate import StartGate, StartGateConfig
 from rhex_flip.nodes.base import Diagnostics, declare_config, declare_robot, declare_scheduling, declare_surface, declare_sensor_qos, declare_sync_timeout, main_for, stream_qos
-from rhex_flip.nodes.clock_utils import clock_ns, stamp_ns, wall_ns
+from rhex_flip.nodes.clock_utils import stamp_ns, wall_ns
 from rhex_flip.nodes.local_bus import LocalBus, publisher, subscribe
 from rhex_flip.nodes.stamp_sync import LastAnswer, StampedHistory, StampOrder, StampSync
 from rhex_flip.spec import ParameterError, all_finite, check_field, param, validate
@@ -128,7 +128,7 @@ class ThrustOptimizerNode(Node):
         return make_machine(self.robot, self.surface, controller, self.flip_cfg, self.sweep_cfg, self.thrust_cfg)
 
     def now(self) -> float:
-        return clock_ns(self.get_clock()) * 1e-9
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def on_battery(self, msg: BatteryState):
         if math.isfinite(msg.voltage) and 0.0 < msg.voltage < 100.0:
