@@ -1,6 +1,7 @@
 """Flip trials end to end: the five nodes (in this process, or as the installed
 executables), lockstep on sim time, recorded to a bag that two readers open."""
 import contextlib
+import functools
 import json
 import math
 import os
@@ -25,6 +26,7 @@ from rhex_flip.model.params import load_robot
 from rhex_flip.trial.bag_io import load_trial
 from rhex_flip.trial.processes import TrialError, executable
 from rhex_flip.trial.runner import TrialOptions, run_trial
+from rhex_flip_msgs.msg import FlipState
 from ros_helpers import RosContext
 
 FAST_TOPICS = ["/imu/data_raw", "/imu/data", "/joint_states", "/motor/duty", "/rhex/hip_torque", "/rhex/attitude",
@@ -211,6 +213,13 @@ def test_the_linger_ends_after_flip_past_the_final_state_whenever_the_result_arr
     assert client.t == pytest.approx(1.550)
 
 
+def _hand_flip_state(client, t, phase, thrusts=0, max_pitch=0.0):
+    """Hand the trial's client a FlipState stamped t [s], as its subscription would."""
+    m = FlipState(phase=phase, thrust_count=thrusts, max_pitch=max_pitch)
+    m.header.stamp = Time(sec=int(t), nanosec=round((t % 1) * 1e9))
+    client.on_state(m)
+
+
 def test_a_result_that_never_comes_gives_way_to_the_final_flip_state_after_the_grace(monkeypatch):
     """In real time on a slow machine the action's answers came seconds late or never while the topics flowed
     (CI: the robot flipped, 'stopped before the result'). The attempt's final FlipState stands in after
@@ -225,10 +234,7 @@ def test_a_result_that_never_comes_gives_way_to_the_final_flip_state_after_the_g
     with RosContext() as ctx:
         client = runner._Client(ctx, None)
 
-        def state(t, phase, thrusts=0, max_pitch=0.0):
-            m = FlipState(phase=phase, thrust_count=thrusts, max_pitch=max_pitch)
-            m.header.stamp = Time(sec=int(t), nanosec=round((t % 1) * 1e9))
-            client.on_state(m)
+        state = functools.partial(_hand_flip_state, client)
         state(0.4, FlipState.IDLE)
         state(0.5, FlipState.ABORTED, 1, 0.9)   # an earlier attempt's end
         state(0.9, FlipState.IDLE)
@@ -251,6 +257,46 @@ def test_a_result_that_never_comes_gives_way_to_the_final_flip_state_after_the_g
         goal.result_future.set_result(SimpleNamespace(result="the server's"))
         assert goal._verdict_from_state() is None
         assert goal._await_result().result == "the server's"
+        client.destroy_node()
+
+
+def test_without_the_result_and_the_final_flip_state_the_goals_final_status_gives_the_verdict(monkeypatch):
+    """A client seconds behind lost the one-sample ABORTED from its subscription's history and never had the
+    result (a real-time trial on this VM: 'stopped before the result' after 35 s, the bag's goal status
+    ABORTED). The goal's final status stands in RESULT_GRACE after it was first seen, with the attempt's
+    highest thrust count and max pitch; a status not yet final, or a final state that came, takes precedence."""
+    from types import SimpleNamespace
+
+    from action_msgs.msg import GoalStatus
+    from rclpy.task import Future
+
+    from rhex_flip.trial import runner
+    from rhex_flip_msgs.msg import FlipState
+    with RosContext() as ctx:
+        client = runner._Client(ctx, None)
+
+        state = functools.partial(_hand_flip_state, client)
+        state(0.5, FlipState.ABORTED, 3, 1.1)   # an earlier attempt's: not this goal's peak
+        goal = runner._Goal(client, None, TrialOptions(), None)
+        client.expect_attempt()
+        goal.goal_future, goal.result_future = Future(), Future()   # accepted, the result never comes
+        goal.handle = SimpleNamespace(status=GoalStatus.STATUS_EXECUTING)
+        state(0.998, FlipState.IDLE)
+        for t, phase, n, pitch in ((1.0, FlipState.START, 0, 0.0), (1.2, FlipState.THRUST_I, 1, 0.5),
+                                   (1.6, FlipState.DESCENT, 1, 0.92), (2.0, FlipState.THRUST_II, 2, 0.92)):
+            state(t, phase, n, pitch)
+        monkeypatch.setattr(runner, "RESULT_GRACE", 0.0)
+        assert goal._verdict_from_state() is None           # still executing
+        state(2.1, FlipState.IDLE)                          # the ABORTED between was lost
+        goal.handle.status = GoalStatus.STATUS_ABORTED
+        first = goal._verdict_from_state()                  # the grace starts when the status is first seen
+        verdict = first or goal._verdict_from_state()
+        assert not verdict.result.success and verdict.result.thrusts == 2
+        assert verdict.result.max_pitch == pytest.approx(0.92)
+        assert verdict.result.duration == pytest.approx(2.1 - 0.998)
+        assert "verdict from the goal's status ABORTED" in verdict.result.message
+        state(2.2, FlipState.FLIPPED, 2, 1.43)              # a final state seen wins over the status
+        assert goal._verdict_from_state().result.success
         client.destroy_node()
 
 

@@ -129,6 +129,7 @@ class _Client(Node):
         self.wall_final = 0.0                 # [s] monotonic time it came
         self.t_attempt: float | None = None   # [s] stamp of the last state before the attempt left IDLE
         self.t_state: float | None = None     # [s] stamp of the latest FlipState
+        self.attempt_peak = (0, 0.0)          # the highest thrust count and max pitch of the states since the goal
         self.friction: tuple[float, float] | None = None   # the last FlipState's (mu_t_estimate, mu_t_sigma)
         self.peak_energy = -math.inf
         self.t = -math.inf
@@ -171,6 +172,7 @@ class _Client(Node):
             if phase in (Phase.FLIPPED, Phase.ABORTED) and self.auto_end is None:
                 self.auto_end = m
         t = self.trial_time(stamp_ns(m.header.stamp))
+        self.attempt_peak = (max(self.attempt_peak[0], m.thrust_count), max(self.attempt_peak[1], m.max_pitch))
         if phase != self.phase:
             if phase in (Phase.FLIPPED, Phase.ABORTED):
                 self.t_final, self.final, self.wall_final = t, m, time.monotonic()
@@ -184,6 +186,7 @@ class _Client(Node):
     def expect_attempt(self):
         """A goal goes out: the attempt's states are to come (those before belong to no goal of this one)."""
         self.t_final = self.final = self.t_attempt = None
+        self.attempt_peak = (0, 0.0)
 
     def result_from_state(self):
         """The verdict of the attempt's final FlipState as a SelfRight.Result (what the server's result
@@ -192,6 +195,18 @@ class _Client(Node):
         return state_verdict(self.final, self.t_final - start,
                              f"verdict from rhex/flip_state: the action's result did not come within "
                              f"{RESULT_GRACE:g} s")
+
+    def result_from_status(self, status: int):
+        """The verdict of the goal's final status (the server's own word, on its status topic) when neither the
+        result nor the final FlipState came: thrusts and max pitch the highest the attempt's states showed."""
+        succeeded = status == GoalStatus.STATUS_SUCCEEDED
+        start = self.t_attempt if self.t_attempt is not None else self.t_state
+        thrusts, max_pitch = self.attempt_peak
+        return SelfRight.Result(success=succeeded, thrusts=thrusts, max_pitch=max_pitch,
+                                duration=(self.t_state - start) if start is not None else 0.0,
+                                message=f"{'flipped' if succeeded else 'aborted'} (verdict from the goal's status "
+                                        f"{STATUS_NAMES.get(status, status)}: neither the action's result nor the "
+                                        f"final rhex/flip_state came within {RESULT_GRACE:g} s)")
 
     def pitch_error(self) -> float | None:
         common = self.truth.keys() & self.attitude.keys()
@@ -459,6 +474,8 @@ class _Autonomous:
 
 
 FINAL_STATUS = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
+STATUS_NAMES = {GoalStatus.STATUS_SUCCEEDED: "SUCCEEDED", GoalStatus.STATUS_ABORTED: "ABORTED",
+                GoalStatus.STATUS_CANCELED: "CANCELED"}
 RESULT_RETRY = 1.0   # [s] of wall time
 RESULT_GRACE = 3.0   # [s] of wall time after the final FlipState before its verdict stands in for the result
 
@@ -476,6 +493,7 @@ class _Goal:
         self.t_goal = self.next_try = None
         self.handle, self.result_asked = None, 0.0
         self.lost = False  # the optimizer holding the goal was killed
+        self.wall_status_final: float | None = None   # [s] monotonic time the goal's status was first seen final
 
     def turn(self):
         """One turn of the drive loop, after a spin: the kill plan, then the goal's next step."""
@@ -516,14 +534,24 @@ class _Goal:
     def _verdict_from_state(self):
         """The final FlipState's verdict once RESULT_GRACE of wall time has passed without the result (or the
         acceptance): in real time on a slow 2-core machine the action's service answers came seconds late or
-        never while the topics kept flowing (the robot flipped, the status said SUCCEEDED)."""
+        never while the topics kept flowing (the robot flipped, the status said SUCCEEDED). Without that state
+        (a client seconds behind lost the one-sample ABORTED from its subscription's history), the goal's final
+        status gives the verdict, RESULT_GRACE after it was first seen."""
         client = self.client
-        if self.goal_future is None or client.final is None or self.lost:
+        if self.goal_future is None or self.lost:
             return None
         if self.result_future is not None and self.result_future.done():
             return None
-        if time.monotonic() - client.wall_final > RESULT_GRACE:
-            return _Finished(client.result_from_state())
+        if client.final is not None:
+            late = time.monotonic() - client.wall_final > RESULT_GRACE
+            return _Finished(client.result_from_state()) if late else None
+        status = self.handle.status if self.handle is not None else None
+        if status not in FINAL_STATUS:
+            return None
+        if self.wall_status_final is None:
+            self.wall_status_final = time.monotonic()
+        if time.monotonic() - self.wall_status_final > RESULT_GRACE:
+            return _Finished(client.result_from_status(status))
         return None
 
     def _await_result(self):
