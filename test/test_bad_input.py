@@ -4,6 +4,7 @@ Whatever is sent, nothing non-finite or out of range is published, and each
 refusal is counted in /diagnostics.
 """
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -355,6 +356,8 @@ def test_a_late_sample_gives_zero_torque_and_the_attempt_goes_on_until_the_stale
             contact.header.stamp = stamp(ts)
             node.on_sample({"contact": contact, "att": attitude(ts - age), "joints": joints(ts - age)}, True)
 
+        states = []   # rhex/flip_state, as a recorder would see it
+        node.pub_state = SimpleNamespace(get_subscription_count=lambda: 1, publish=states.append)
         sample(0)
         node.machine.start(t0)
         node.goal = _PendingGoal()
@@ -371,3 +374,6 @@ def test_a_late_sample_gives_zero_torque_and_the_attempt_goes_on_until_the_stale
         for k in range(40, 10 + round(limit / 0.002) + 2):
             sample(k, age=1.0)
         assert node.machine.phase == Phase.ABORTED and f"stale or invalid for over {limit} s" in node.machine.result().message
+        # the abort came on a sample without a cycle: rhex/flip_state still says so, and why
+        assert states[-1].phase == Phase.ABORTED and states[-1].outcome == node.machine.result().message
+        assert all(bool(st.outcome) == (st.phase == Phase.ABORTED) for st in states)

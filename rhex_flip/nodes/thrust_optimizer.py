@@ -99,6 +99,7 @@ class ThrustOptimizerNode(Node):
                                              takes_effect="applies at once"))
         self.autonomous = False   # the running attempt was started by auto_right, not by a goal
         self._fb_phase, self._fb_count = None, 0
+        self._mu_t = self.surface.mu_t   # what the LP used last (rhex/flip_state of a sample without a cycle)
         self._done_future = None
         self.action = ActionServer(self, SelfRight, "self_right", execute_callback=self.execute,
                                    goal_callback=self.on_goal, cancel_callback=lambda g: CancelResponse.ACCEPT)
@@ -185,6 +186,9 @@ class ThrustOptimizerNode(Node):
             if self.goal is not None:   # zero torque now; the machine aborts after stale_timeout of these
                 self.machine.missed(stamp_ns(stamp) * 1e-9)
             self.publish_safe(stamp)
+            if self.machine.phase in (Phase.FLIPPED, Phase.ABORTED):   # observers see the end, and why
+                r = self.machine.result()
+                self.publish_state(stamp, self.machine.phase, r.thrusts, r.max_pitch, self._mu_t, None)
             self.finish_if_done()
             return
         self.last = m
@@ -232,15 +236,23 @@ class ThrustOptimizerNode(Node):
             msg.status = "pd" if out.phase not in (Phase.IDLE, Phase.FLIPPED) else "idle"
         self.pub_torque.publish(msg)
         self.answer.keep(stamp_ns(stamp), (self.pub_torque, msg))
-        if self.pub_state.get_subscription_count():  # a publication less per cycle when nobody records it
-            st = FlipState(phase=int(out.phase), phase_name=out.phase.name, thrust_count=out.thrust_count,
-                           max_pitch=out.max_pitch, controller=self.running_controller, autonomous=self.autonomous,
-                           mu_t=out.mu_t, mu_t_estimate=math.nan, mu_t_sigma=math.inf)
-            if out.friction is not None:
-                st.mu_t_estimate, st.mu_t_sigma = float(out.friction.mu_t), float(out.friction.sigma)
-                st.mu_t_samples = out.friction.samples
-            st.header.stamp = stamp
-            self.pub_state.publish(st)
+        self._mu_t = out.mu_t
+        self.publish_state(stamp, out.phase, out.thrust_count, out.max_pitch, out.mu_t, out.friction)
+
+    def publish_state(self, stamp, phase: Phase, thrusts: int, max_pitch: float, mu_t: float, friction) -> None:
+        """rhex/flip_state; a final phase carries the attempt's outcome (the result's message)."""
+        if not self.pub_state.get_subscription_count():  # a publication less per cycle when nobody records it
+            return
+        st = FlipState(phase=int(phase), phase_name=phase.name, thrust_count=thrusts, max_pitch=max_pitch,
+                       controller=self.running_controller, autonomous=self.autonomous, mu_t=mu_t,
+                       mu_t_estimate=math.nan, mu_t_sigma=math.inf)
+        if friction is not None:
+            st.mu_t_estimate, st.mu_t_sigma = float(friction.mu_t), float(friction.sigma)
+            st.mu_t_samples = friction.samples
+        if phase in (Phase.FLIPPED, Phase.ABORTED):
+            st.outcome = self.machine.result().message
+        st.header.stamp = stamp
+        self.pub_state.publish(st)
 
     def publish_safe(self, stamp):
         msg = HipTorque(fallback=True, status="invalid or stale inputs")
@@ -323,6 +335,8 @@ class ThrustOptimizerNode(Node):
             goal_handle.succeed()
         else:
             goal_handle.abort()
+        log = self.get_logger().info if res.success else self.get_logger().warn
+        log(f"self_right: {r.message} ({r.thrusts} thrust(s), max pitch {r.max_pitch:.2f} rad)")
         self.goal = None
         self.auto.ended(self.last.t if self.last else 0.0, r.success)
         self.machine.release()

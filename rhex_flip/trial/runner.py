@@ -449,7 +449,7 @@ def state_verdict(m: FlipState, duration: float, how: str):
     """A final FlipState (FLIPPED or ABORTED) as the SelfRight.Result a goal's server would send."""
     flipped = m.phase == FlipState.FLIPPED
     return SelfRight.Result(success=flipped, thrusts=m.thrust_count, max_pitch=m.max_pitch, duration=duration,
-                            message=f"{'flipped' if flipped else 'aborted'} ({how})")
+                            message=f"{m.outcome or ('flipped' if flipped else 'aborted')} ({how})")
 
 
 class _Autonomous:

@@ -25,3 +25,4 @@ float64 mu_t           # [-] the toe friction the thrust LP uses now: the surfac
 float64 mu_t_estimate  # [-] the online fit (thrust_optimizer estimate_friction; nan: off, or no sample yet)
 float64 mu_t_sigma     # [-] its 1-sigma (inf until it can be told)
 uint32 mu_t_samples    # Thrust I samples in the fit
+string outcome         # FLIPPED or ABORTED: why the attempt ended (the self_right result's message); else empty
