@@ -199,14 +199,13 @@ class _Client(Node):
     def result_from_status(self, status: int):
         """The verdict of the goal's final status (the server's own word, on its status topic) when neither the
         result nor the final FlipState came: thrusts and max pitch the highest the attempt's states showed."""
-        succeeded = status == GoalStatus.STATUS_SUCCEEDED
-        start = self.t_attempt if self.t_attempt is not None else self.t_state
         thrusts, max_pitch = self.attempt_peak
-        return SelfRight.Result(success=succeeded, thrusts=thrusts, max_pitch=max_pitch,
-                                duration=(self.t_state - start) if start is not None else 0.0,
-                                message=f"{'flipped' if succeeded else 'aborted'} (verdict from the goal's status "
-                                        f"{STATUS_NAMES.get(status, status)}: neither the action's result nor the "
-                                        f"final rhex/flip_state came within {RESULT_GRACE:g} s)")
+        phase = FlipState.FLIPPED if status == GoalStatus.STATUS_SUCCEEDED else FlipState.ABORTED
+        start = self.t_attempt if self.t_attempt is not None else self.t_state
+        return state_verdict(FlipState(phase=phase, thrust_count=thrusts, max_pitch=max_pitch),
+                             (self.t_state - start) if start is not None else 0.0,
+                             f"verdict from the goal's status {STATUS_NAMES.get(status, status)}: neither the "
+                             f"action's result nor the final rhex/flip_state came within {RESULT_GRACE:g} s")
 
     def pitch_error(self) -> float | None:
         common = self.truth.keys() & self.attitude.keys()
