@@ -135,6 +135,38 @@ def test_a_stalled_thrust_ends_and_falls_back():
     assert t - t_stall == pytest.approx(fm.cfg.stall_time, abs=0.0021)
 
 
+def test_a_pitch_rate_turned_back_for_less_than_fall_time_keeps_the_thrust():
+    """A stuck toe's stick-slip turns the pitch rate back for a few samples; a fall lasting fall_time ends it."""
+    fm = started(FakePolicy(), FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    fm.step(meas(t := t + 0.002, 0.3, 3.0, contact=(True, False, False)))
+    while t - fm.a.t_phase <= 0.1:
+        fm.step(meas(t := t + 0.002, 0.9, 0.6, contact=(True, False, False)))
+    short = int(fm.cfg.fall_time / 0.002) - 1
+    assert short >= 1
+    for _ in range(short):                            # a slip: the rate back below -rest_rate, briefly
+        out = fm.step(meas(t := t + 0.002, 0.95, -0.3, contact=(True, False, False)))
+        assert fm.phase == Phase.THRUST_II and np.all(out.motor_torque[:2] < 0.0)
+    fm.step(meas(t := t + 0.002, 0.95, 0.4, contact=(True, False, False)))
+    assert fm.phase == Phase.THRUST_II
+    t_fall = t + 0.002
+    while fm.phase == Phase.THRUST_II and t < 1.0:   # now the body falls back for good
+        fm.step(meas(t := t + 0.002, 0.95, -0.3, contact=(True, False, False)))
+    assert fm.phase == Phase.DESCENT and fm.a.last_apex == pytest.approx(0.95)
+    assert t - t_fall == pytest.approx(fm.cfg.fall_time, abs=0.0021)
+
+
+def test_with_fall_time_zero_the_first_turned_back_sample_ends_the_thrust():
+    """The paper's rule (Sec. IV-C): the thrust is over once the pitch rate is negative."""
+    fm = started(FakePolicy(), FlipConfig(max_thrusts=5, fall_time=0.0))
+    _, t = to_thrust(fm)
+    fm.step(meas(t := t + 0.002, 0.3, 3.0, contact=(True, False, False)))
+    while t - fm.a.t_phase <= 0.1:
+        fm.step(meas(t := t + 0.002, 0.9, 0.6, contact=(True, False, False)))
+    fm.step(meas(t := t + 0.002, 0.95, -0.3, contact=(True, False, False)))
+    assert fm.phase == Phase.DESCENT
+
+
 def test_an_empty_tq_for_stall_time_ends_the_thrust():
     fm = started(FakePolicy(ok=False), FlipConfig(max_thrusts=5))
     _, t = to_thrust(fm)

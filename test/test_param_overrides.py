@@ -3,6 +3,7 @@ import pytest
 
 from rhex_flip import spec
 from rhex_flip.control.contact_state import ContactConfig
+from rhex_flip.control.flip_machine import FlipConfig
 from rhex_flip.control.max_thrust import MaxThrustConfig
 from rhex_flip.control.open_loop import SweepConfig
 from rhex_flip.trial.param_overrides import CLOSED_LOOP, ParamOverride, closed_loop_kwargs, ros_overrides
@@ -32,12 +33,14 @@ def test_ros_overrides_group_by_node():
 def test_closed_loop_sets_the_field_the_node_sets():
     ps = [ParamOverride.parse(t) for t in ("toe_stiction_detector:stick_debounce=6",
                                            "thrust_optimizer:spring_aware=false",
-                                           "thrust_optimizer:open_loop.sweep_speed=20")]
+                                           "thrust_optimizer:open_loop.sweep_speed=20",
+                                           "thrust_optimizer:fall_time=0")]
     kw = closed_loop_kwargs(ps)
     assert kw["contact_config"].debounce == 6
     assert kw["contact_config"].latched_debounce == ContactConfig().latched_debounce
     assert kw["thrust_config"].spring_aware is False and kw["sweep_config"].speed == 20
-    configs = {"contact": ContactConfig, "sweep": SweepConfig, "thrust": MaxThrustConfig}
+    assert kw["flip_config"].fall_time == 0 and kw["flip_config"].max_thrusts == FlipConfig().max_thrusts
+    configs = {"contact": ContactConfig, "sweep": SweepConfig, "thrust": MaxThrustConfig, "flip": FlipConfig}
     for (node, name), (target, field) in CLOSED_LOOP.items():  # the node's name for the field, by its spec
         assert spec.full_name(configs[target], field) == name, (node, name)
     with pytest.raises(ValueError, match="no closed-loop counterpart"):

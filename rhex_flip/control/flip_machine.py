@@ -72,6 +72,11 @@ class FlipConfig:
     land_gain: float = param(0.5, "share of leg_kp, leg_kd for the landing PD", "-", 0.0, 2.0)
     rest_rate: float = param(0.05, "|pitch rate| below this counts as at rest", "rad/s", 0.0, 10.0,
                              declared=False)
+    fall_time: float = param(0.024, "a thrust ends once its pitch rate has stayed below -rest_rate this long",
+                             "s", 0.0, 1.0)
+    #   One period of a toe on its leg spring (ContactConfig.latched_debounce): a stuck rear toe's
+    #   stick-slip cycle turns the pitch rate back for shorter than that (Sec. V-C) without the body
+    #   falling back.
     stall_rate: float = param(0.1, "a thrust whose pitch rate stays below this for stall_time has stalled",
                               "rad/s", 0.0, 10.0, declared=False)
     stall_time: float = param(0.1, "... as has one whose T(q) stays empty that long: it ends (-> Apex)", "s",
@@ -130,6 +135,7 @@ class _Attempt:
     pose_i: np.ndarray = field(default_factory=lambda: np.zeros(3))
     touched: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=bool))  # legs down in this fallback
     landing: bool = False             # after FLIPPED: past the tail end face, legs to the standing pose
+    falling_since: float | None = None  # [s] since when the thrust's pitch rate is below -rest_rate
     stalled_since: float | None = None  # [s] since when the thrust stalls (pitch rate ~0 or T(q) empty)
     no_contact: int = 0               # consecutive samples of a thrust with no leg touching
     posing_gaps: int = 0              # gaps over stale_timeout before the first thrust (each restarted the phase)
@@ -338,8 +344,13 @@ class FlipMachine:
     def _thrust(self, m: Measurement, phase: Phase):
         a, cfg = self.a, self.cfg
         if m.pitch_rate < -cfg.rest_rate and m.t - a.t_phase > 0.1:
-            # The thrust can no longer hold the pitch up: it is over.
-            return self._end_thrust(m)
+            if a.falling_since is None:
+                a.falling_since = m.t
+            if m.t - a.falling_since >= cfg.fall_time - 1e-9:
+                # The thrust can no longer hold the pitch up: it is over.
+                return self._end_thrust(m)
+        else:
+            a.falling_since = None
         if a.stalled_since is not None and m.t - a.stalled_since >= cfg.stall_time:
             # Stalled: no pitch rate, or no allowed torque, for stall_time. Fall back and pump again.
             return self._end_thrust(m)
@@ -426,5 +437,5 @@ class FlipMachine:
     def _enter(self, phase: Phase, t: float) -> None:
         self.phase = phase
         self.a.t_phase = t
-        self.a.stalled_since, self.a.no_contact = None, 0
+        self.a.stalled_since, self.a.falling_since, self.a.no_contact = None, None, 0
 

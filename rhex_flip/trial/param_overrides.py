@@ -12,7 +12,7 @@ import dataclasses
 import yaml
 
 # (node, parameter) -> (closed-loop target, field): "contact" ContactConfig, "sweep" SweepConfig,
-# "thrust" MaxThrustConfig, "run" a keyword of closed_loop.run_flip.
+# "thrust" MaxThrustConfig, "flip" FlipConfig, "run" a keyword of closed_loop.run_flip.
 CLOSED_LOOP = {
     ("toe_stiction_detector", "stiction_method"): ("contact", "method"),
     ("toe_stiction_detector", "contact_tolerance"): ("contact", "contact_tolerance"),
@@ -24,6 +24,7 @@ CLOSED_LOOP = {
     ("thrust_optimizer", "tail_force_margin"): ("thrust", "tail_force_margin"),
     ("thrust_optimizer", "spring_aware"): ("thrust", "spring_aware"),
     ("thrust_optimizer", "estimate_friction"): ("thrust", "estimate_friction"),
+    ("thrust_optimizer", "fall_time"): ("flip", "fall_time"),
     ("thrust_optimizer", "open_loop.sweep_speed"): ("sweep", "speed"),
     ("thrust_optimizer", "open_loop.sweep_angle"): ("sweep", "angle"),
     ("thrust_optimizer", "open_loop.kp"): ("sweep", "kp"),
@@ -72,10 +73,11 @@ def check_closed_loop(params) -> None:
 def closed_loop_kwargs(params) -> dict:
     """run_flip keywords that set what the parameters set in the nodes."""
     from rhex_flip.control.contact_state import ContactConfig
+    from rhex_flip.control.flip_machine import FlipConfig
     from rhex_flip.control.max_thrust import MaxThrustConfig
     from rhex_flip.control.open_loop import SweepConfig
     check_closed_loop(params)
-    groups: dict = {"contact": {}, "sweep": {}, "thrust": {}, "run": {}}
+    groups: dict = {"contact": {}, "sweep": {}, "thrust": {}, "flip": {}, "run": {}}
     for p in params:
         target, field = CLOSED_LOOP[(p.node, p.name)]
         groups[target][field] = p.value
@@ -84,6 +86,8 @@ def closed_loop_kwargs(params) -> dict:
         out["contact_config"] = dataclasses.replace(ContactConfig(), **groups["contact"])
     if groups["sweep"]:
         out["sweep_config"] = dataclasses.replace(SweepConfig(), **groups["sweep"])
+    if groups["flip"]:
+        out["flip_config"] = dataclasses.replace(FlipConfig(), **groups["flip"])
     if groups["thrust"]:
         out["thrust_config"] = dataclasses.replace(MaxThrustConfig(), **groups["thrust"])
     return out
