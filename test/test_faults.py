@@ -159,8 +159,8 @@ def test_an_imu_drop_at_the_goal_sample_does_not_hang_the_lockstep_trial(tmp_pat
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured (flip_sweep --seeds 20, carpet+battery_21V): 0/20 flip; mean apex 0.77 rad (13.4 J) on the "
-    "first thrust, 0.72-0.79 rad on the next (2-4 thrusts): the pumping does not raise it. With the tail held "
+    "measured (flip_sweep --seeds 20, carpet+battery_21V): 0/20 flip; apex 0.74-0.78 rad (13.0-13.5 J) on "
+    "the first thrust, 0.70-0.82 rad on the next (2-4 thrusts): the pumping does not raise it. With the tail held "
     "down, the rear pair alone may push only 3-4 N m while its toe slides (more would unload the tail, 0.06 m "
     "behind its hip) and its stall torque once stuck (9.4 N m at 21 V, 10.5 at 23.5 V) cannot lift the body "
     "past ~0.8 rad. Before the contact-state work the same fault flipped, with the tail ~8 cm up"))
