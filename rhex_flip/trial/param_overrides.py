@@ -70,24 +70,26 @@ def check_closed_loop(params) -> None:
             raise ValueError(f"parameter '{p.text}' has no closed-loop counterpart; closed-loop trials take {known}")
 
 
-def closed_loop_kwargs(params) -> dict:
-    """run_flip keywords that set what the parameters set in the nodes."""
+def _config_targets() -> dict:
+    """Closed-loop target -> (run_flip keyword, the core config it builds)."""
     from rhex_flip.control.contact_state import ContactConfig
     from rhex_flip.control.flip_machine import FlipConfig
     from rhex_flip.control.max_thrust import MaxThrustConfig
     from rhex_flip.control.open_loop import SweepConfig
+    return {"contact": ("contact_config", ContactConfig), "sweep": ("sweep_config", SweepConfig),
+            "thrust": ("thrust_config", MaxThrustConfig), "flip": ("flip_config", FlipConfig)}
+
+
+def closed_loop_kwargs(params) -> dict:
+    """run_flip keywords that set what the parameters set in the nodes."""
     check_closed_loop(params)
-    groups: dict = {"contact": {}, "sweep": {}, "thrust": {}, "flip": {}, "run": {}}
+    targets = _config_targets()
+    groups: dict = {target: {} for target in (*targets, "run")}
     for p in params:
         target, field = CLOSED_LOOP[(p.node, p.name)]
         groups[target][field] = p.value
     out = dict(groups["run"])
-    if groups["contact"]:
-        out["contact_config"] = dataclasses.replace(ContactConfig(), **groups["contact"])
-    if groups["sweep"]:
-        out["sweep_config"] = dataclasses.replace(SweepConfig(), **groups["sweep"])
-    if groups["flip"]:
-        out["flip_config"] = dataclasses.replace(FlipConfig(), **groups["flip"])
-    if groups["thrust"]:
-        out["thrust_config"] = dataclasses.replace(MaxThrustConfig(), **groups["thrust"])
+    for target, (keyword, config) in targets.items():
+        if groups[target]:
+            out[keyword] = dataclasses.replace(config(), **groups[target])
     return out
