@@ -300,6 +300,27 @@ def test_without_the_result_and_the_final_flip_state_the_goals_final_status_give
         client.destroy_node()
 
 
+def test_a_goal_neither_accepted_nor_refused_ends_the_drive_after_sim_timeout():
+    """Real time on a loaded 2-core machine: the goal's answer came 55-180 s late (the simulator stepping on
+    the wall clock all the while), and a trial ran into the 300 s wall timeout. Unanswered for sim_timeout
+    of sim time, the drive ends with no result and says why; an answer within it is waited for."""
+    from types import SimpleNamespace
+
+    from rclpy.task import Future
+
+    from rhex_flip.trial import runner
+    client = SimpleNamespace(t=1.0)
+    goal = runner._Goal(client, None, TrialOptions(realtime=True, sim_timeout=12.0), None)
+    goal.goal_future, goal.t_sent = Future(), 1.0
+    for t in (1.0, 6.0, 12.99):
+        client.t = t
+        assert goal._await_acceptance() is runner._WAIT
+    client.t = 13.01
+    verdict = goal._await_acceptance()
+    assert verdict.result is None and "neither accepted nor refused within 12 s" in verdict.why
+    assert "t = 1.000 s" in verdict.why
+
+
 def test_a_start_service_that_never_answers_ends_the_trial_with_its_name():
     """rhex_sim frozen before its start (SIGSTOP) answers no rhex_sim/start: the call gives up, named."""
     from std_srvs.srv import Trigger

@@ -303,10 +303,10 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         executor.add_node(client)
         with BagRecorder(client, bag) as recorder:
             _start_when_connected(client, executor, recorder, procs, t_wall, opts.wall_timeout)
-            result = _drive(client, executor, opts, killer, t_wall, stop)
+            verdict = _drive(client, executor, opts, killer, t_wall, stop)
             _linger(executor, client, opts, t_wall, killer)
         summary.bag = str(recorder.path)
-        _fill_summary(summary, client, result, opts, killer)
+        _fill_summary(summary, client, verdict, opts, killer)
         client.destroy_node()
     finally:
         stack.close()
@@ -324,9 +324,10 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
     return summary
 
 
-def _fill_summary(summary: TrialSummary, client: _Client, result, opts: TrialOptions, killer: Killer):
-    """The outcome: the action's result (None: none came) checked against the ground truth, and the client's
-    figures."""
+def _fill_summary(summary: TrialSummary, client: _Client, verdict: _Finished, opts: TrialOptions, killer: Killer):
+    """The outcome: the action's result (None: none came, the verdict says why) checked against the ground
+    truth, and the client's figures."""
+    result = verdict.result
     if result is not None:
         # Success: the controller saw the flip and, where ground truth exists, the robot
         # really came to lie right side up.
@@ -336,7 +337,7 @@ def _fill_summary(summary: TrialSummary, client: _Client, result, opts: TrialOpt
         summary.max_pitch, summary.message = float(result.max_pitch), result.message
         summary.flip_time = float(result.duration) if result.success else None
     else:
-        summary.message = "stopped before the result"
+        summary.message = verdict.why
     plant, _ = load_sim_params(opts.sim_params_file).plant(load_robot(), load_surface(opts.surface))
     for key, value in client.measured(plant).items():
         if value is not None or key != "max_pitch":
@@ -388,22 +389,23 @@ _WAIT = "wait"  # a drive step's verdict: this turn is over, spin again
 
 @dataclass
 class _Finished:
-    """A drive step's verdict: the drive is over, with the action's result (None: none came)."""
+    """A drive step's verdict: the drive is over, with the action's result (None: none came, and why)."""
 
     result: object = None
+    why: str = "stopped before the result"
 
 
-def _drive(client: _Client, executor, opts: TrialOptions, killer: Killer, t_wall: float, stop):
-    """Spin until the action result, a timeout or stop(); returns the result or None."""
+def _drive(client: _Client, executor, opts: TrialOptions, killer: Killer, t_wall: float, stop) -> _Finished:
+    """Spin until the action result, a timeout or stop(); returns the verdict (its result None: none came)."""
     goal = _Autonomous(client, opts) if opts.autonomous else _Goal(client, executor, opts, killer)
     stall = _StallWatch(client, opts)
     while time.monotonic() - t_wall < opts.wall_timeout and not stop():
         executor.spin_once(timeout_sec=0.01)
         verdict = goal.turn()
         if isinstance(verdict, _Finished):
-            return verdict.result
+            return verdict
         stall.check()
-    return None
+    return _Finished()
 
 
 STARTUP_STALL = 60.0   # [s] of wall time: the stall limit until the controller first answers
@@ -489,7 +491,7 @@ class _Goal:
     def __init__(self, client: _Client, executor, opts: TrialOptions, killer: Killer):
         self.client, self.executor, self.opts, self.killer = client, executor, opts, killer
         self.goal_future = self.result_future = None
-        self.t_goal = self.next_try = None
+        self.t_goal = self.next_try = self.t_sent = None
         self.handle, self.result_asked = None, 0.0
         self.lost = False  # the optimizer holding the goal was killed
         self.wall_status_final: float | None = None   # [s] monotonic time the goal's status was first seen final
@@ -570,12 +572,17 @@ class _Goal:
 
     def _await_acceptance(self):
         """Accepted: resume the paused simulator. Refused: a fault in lockstep with nothing killed, else sent
-        again 50 ms of sim time later."""
+        again 50 ms of sim time later. Unanswered for sim_timeout of sim time (real time: the simulator steps
+        on; lockstep pauses for the answer): the drive ends. A real-time trial on a loaded 2-core machine had
+        its answer seconds late and ran on to the 300 s wall timeout with the robot at rest."""
         if self.goal_future is None:
             return None
-        if not self.goal_future.done():
-            return _WAIT
         client, opts = self.client, self.opts
+        if not self.goal_future.done():
+            if client.t - self.t_sent > opts.sim_timeout:
+                return _Finished(why=f"the self_right goal sent at t = {self.t_sent:.3f} s was neither accepted "
+                                     f"nor refused within {opts.sim_timeout:g} s of sim time")
+            return _WAIT
         handle = self.goal_future.result()
         if handle.accepted:
             self.handle, self.result_asked = handle, time.monotonic()
@@ -600,7 +607,7 @@ class _Goal:
                 raise TrialError("the self_right goal was refused for 5 s of sim time (robot not at rest?)")
             goal = SelfRight.Goal(controller=opts.controller, max_thrusts=opts.max_thrusts)
             client.expect_attempt()
-            self.goal_future = client.action.send_goal_async(goal)
+            self.goal_future, self.t_sent = client.action.send_goal_async(goal), client.t
 
 
 def _linger(executor, client, opts: TrialOptions, t_wall: float, killer: Killer):
