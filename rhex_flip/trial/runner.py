@@ -304,7 +304,8 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
         with BagRecorder(client, bag) as recorder:
             _start_when_connected(client, executor, recorder, procs, t_wall, opts.wall_timeout)
             verdict = _drive(client, executor, opts, killer, t_wall, stop)
-            _linger(executor, client, opts, t_wall, killer)
+            if not stop():   # a stop (Ctrl-C) closes the bag now: lingering on took 1.5 s of sim time more
+                _linger(executor, client, opts, t_wall, killer)
         summary.bag = str(recorder.path)
         _fill_summary(summary, client, verdict, opts, killer)
         client.destroy_node()
