@@ -156,6 +156,21 @@ def test_a_pitch_rate_turned_back_for_less_than_fall_time_keeps_the_thrust():
     assert t - t_fall == pytest.approx(fm.cfg.fall_time, abs=0.0021)
 
 
+def test_fall_time_and_latched_debounce_are_one_period_of_a_toe_on_its_leg_spring():
+    """Both defaults stand for 2 pi sqrt(m_toe / k), the stick-slip cycle of a loaded toe (Sec. V-C), with
+    m_toe the leg's Rayleigh effective mass at its toe: from robot.yaml's leg_mass and leg_stiffness. A change
+    of either there must bring the two defaults along."""
+    from rhex_flip.control.contact_state import ContactConfig
+    from rhex_flip.sim.physical import leg_masses
+    from rhex_flip.sim.sim_params import load_sim_params
+    robot = load_robot()
+    _, m_toe = leg_masses(robot)
+    period = 2.0 * math.pi * math.sqrt(m_toe / robot.leg_stiffness)
+    dt = load_sim_params().control_period
+    assert FlipConfig().fall_time == pytest.approx(period, abs=dt / 2)
+    assert ContactConfig().latched_debounce == round(period / dt)
+
+
 def test_with_fall_time_zero_the_first_turned_back_sample_ends_the_thrust():
     """The paper's rule (Sec. IV-C): the thrust is over once the pitch rate is negative."""
     fm = started(FakePolicy(), FlipConfig(max_thrusts=5, fall_time=0.0))
