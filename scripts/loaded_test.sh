@@ -7,10 +7,12 @@ cd "$(dirname "$0")/.."
 source scripts/env.sh
 out=$(mktemp -d /tmp/rhex_loaded.XXXXXX)
 done_flag=$out/done
-( while [ ! -f "$done_flag" ]; do
-    scripts/ros2run rhex_flip flip_sweep --jobs 2 --seeds 20 --scenarios linoleum,carpet --out "$out/sweep_$RANDOM" \
+# The sweeps in a session of their own: the end stops their whole process group (sweep, workers, trials and
+# nodes) as Ctrl-C would; a SIGINT to flip_sweep alone left its workers running trials after the script.
+setsid bash -c 'while [ ! -f "$1" ]; do
+    scripts/ros2run rhex_flip flip_sweep --jobs 2 --seeds 20 --scenarios linoleum,carpet --out "$2/sweep_$RANDOM" \
       > /dev/null 2>&1
-  done ) &
+  done' sweeps "$done_flag" "$out" &
 sweeps=$!
 hogs=()
 for _ in 1 2; do python -c "while True: pass" & hogs+=($!); done
@@ -18,7 +20,9 @@ python -m pytest test -q -p no:cacheprovider "$@"
 rc=$?
 touch "$done_flag"
 kill "${hogs[@]}" 2>/dev/null
-pkill -INT -f "lib/rhex_flip/flip_sweep" 2>/dev/null
+kill -INT -- "-$sweeps" 2>/dev/null
+for _ in $(seq 30); do kill -0 -- "-$sweeps" 2>/dev/null || break; sleep 1; done
+kill -KILL -- "-$sweeps" 2>/dev/null
 wait "$sweeps" 2>/dev/null
 echo "loaded_test: pytest exit $rc (sweep output in $out)"
 exit $rc
