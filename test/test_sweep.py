@@ -159,6 +159,28 @@ def test_table_only_rewrites_the_same_table_from_trials_jsonl(swept, tmp_path):
     assert sweep.main(["--table-only", "--out", str(tmp_path / "nothing")]) == 2
 
 
+def test_an_interrupted_sweep_writes_the_table_of_the_trials_that_ended(swept, tmp_path, monkeypatch):
+    """Ctrl-C: exit 130 (no traceback), and sweep.md / sweep.csv of what trials.jsonl holds; none: no table."""
+    _, out = swept
+    done = (out / "trials.jsonl").read_text().splitlines()[:3]
+
+    def interrupted_after(n):
+        def run_sweep(scenarios, seeds, out, *args):
+            out.mkdir(parents=True)
+            (out / "trials.jsonl").write_text("".join(line + "\n" for line in done[:n]))
+            raise KeyboardInterrupt
+        return run_sweep
+    monkeypatch.setattr(sweep, "run_sweep", interrupted_after(3))
+    cut = tmp_path / "cut"
+    assert sweep.main(["--seeds", "2", "--scenarios", "linoleum,linoleum:open_loop", "--out", str(cut)]) == 130
+    rows = list(csv.DictReader((cut / "sweep.csv").open()))
+    assert sorted(r["scenario"] for r in rows) == ["linoleum", "linoleum:open_loop"]
+    assert sum(int(r["trials"]) for r in rows) == 3
+    monkeypatch.setattr(sweep, "run_sweep", interrupted_after(0))
+    assert sweep.main(["--seeds", "2", "--out", str(tmp_path / "none")]) == 130
+    assert not (tmp_path / "none" / "sweep.md").exists()
+
+
 def test_param_reaches_the_cores_in_both_kinds_of_trial(tmp_path):
     """--param: the paper's acceleration detector switches before the true stick, the kinematic one after it,
     whether the parameter goes to the ROS node or to the closed loop's core."""

@@ -325,6 +325,19 @@ def table_only(out: Path | None, scenarios: list[Scenario]) -> int:
     return 0
 
 
+INTERRUPTED = 130   # exit code after Ctrl-C (128 + SIGINT), as a shell reports it
+
+
+def _interrupted(out: Path, scenarios: list[Scenario], total: int) -> int:
+    """Ctrl-C: the trials that ended are in trials.jsonl; their table is written as --table-only would."""
+    log = out / "trials.jsonl"
+    done = sum(1 for line in log.read_text().splitlines() if line.strip()) if log.is_file() else 0
+    print(f"\nflip_sweep: interrupted after {done} of {total} trials ({log})", file=sys.stderr)
+    if done:
+        table_only(out, scenarios)
+    return INTERRUPTED
+
+
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
@@ -369,6 +382,8 @@ def main(argv=None) -> int:
     except (FileExistsError, RuntimeError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return _interrupted(out, scenarios, total)
     wall = time.monotonic() - t0
     rows = summarise(records, scenarios)
     write_csv(rows, out / "sweep.csv")
