@@ -5,6 +5,7 @@ leg's compression (docs/CONVENTIONS.md, "Contact state from kinematics"), over t
 seeded linoleum and carpet flips with the project's sensor noise.
 """
 import functools
+import math
 
 import numpy as np
 import pytest
@@ -71,3 +72,40 @@ def test_inertial_velocity_integrates_from_rest_and_its_sigma_grows():
     assert np.all(np.diff(sigmas) > 0.0)
     _, with_attitude = iv.update(level, np.array([2.0, 0.0, g]), dt, at_rest=False, attitude_sigma=0.01)
     assert with_attitude > sigmas[-1]    # a larger attitude error tilts gravity into the velocity
+
+
+def _rested_inertial_velocity(dt=0.002):
+    from rhex_flip.control.inertial_velocity import InertialVelocity
+    iv, level = InertialVelocity(ROBOT), np.array([1.0, 0.0, 0.0, 0.0])
+    for _ in range(200):
+        iv.update(level, np.array([0.0, 0.0, 9.81]), dt, at_rest=True)
+    return iv, level
+
+
+def test_a_lost_sample_on_a_ramp_is_bridged_by_its_neighbours_mean():
+    """On a ramping acceleration (a thrust's onset), integrating the sample after a gap over the whole gap
+    is off by the ramp's change per period; the bridge is exact for a ramp. 1 sample in 10 lost here."""
+    iv, level = _rested_inertial_velocity()
+    dt, ramp, t, last = 0.002, 100.0, 0.0, 0.0   # [s], [m/s^3]
+    for k in range(1, 251):
+        t = k * dt
+        if k % 10 == 5:
+            continue                           # lost: never delivered
+        mean = ramp * (t - dt / 2)             # the sensor's mean over its period of a linear ramp
+        v, _ = iv.update(level, np.array([mean, 0.0, 9.81]), t - last, at_rest=False)
+        last = t
+    assert iv.lost == 25
+    assert v[0] == pytest.approx(ramp * t ** 2 / 2, abs=1e-9)   # whereas a_next * gap is off by 25 * ramp * dt^2
+
+
+def test_a_lost_sample_across_a_step_widens_the_sigma_by_the_step():
+    """A step between the samples either side of a gap happened at an unknown time within it: the bridge
+    takes the middle, off by up to half the step times the gap, and the sigma grows by step * gap / sqrt(12)."""
+    iv, level = _rested_inertial_velocity()
+    dt, step = 0.002, 30.0
+    _, before = iv.update(level, np.array([0.0, 0.0, 9.81]), dt, at_rest=False)
+    v, after = iv.update(level, np.array([step, 0.0, 9.81]), 2 * dt, at_rest=False)   # one sample lost
+    assert v[0] == pytest.approx(step * dt / 2 + step * dt)
+    assert math.sqrt(after ** 2 - before ** 2) == pytest.approx(step * dt / math.sqrt(12.0), rel=0.05)
+    for true_lost in (0.0, step):                  # whatever the lost sample's value, within 3 sigma
+        assert abs(v[0] - (true_lost * dt + step * dt)) <= 3.0 * after

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
+from rhex_flip.control.flip_types import Phase
 from rhex_flip.model.params import ParameterError, load_robot, load_surface
 from rhex_flip.sim.faults import FaultySimulator, PlantFaults
 from rhex_flip.sim.sim_params import load_sim_params
@@ -156,6 +157,25 @@ def test_an_imu_drop_at_the_goal_sample_does_not_hang_the_lockstep_trial(tmp_pat
     imu = _by_stamp(tmp_path / "drop613", "/imu/data_raw")
     assert 10**9 not in imu                 # the pause sample's IMU message was dropped
     assert s.success and time.monotonic() - t0 < TrialOptions().wall_timeout
+
+
+@pytest.mark.parametrize("seed", [2, 20])
+def test_carpet_flips_with_a_tenth_of_the_imu_samples_lost(tmp_path, seed):
+    """Seeds that failed before lost samples were bridged (docs/MEASUREMENTS.md, "A lost IMU sample"): the
+    velocity integral then read the stuck rear toe sliding at 0.06-0.1 m/s, its sigma a third of its error.
+    Now one thrust with the tail down, and the velocity within 3 sigma of the truth at the thrust's end."""
+    bag = tmp_path / f"drop{seed}"
+    s = run_trial(TrialOptions(surface="carpet", seed=seed, single_process=True, bag=str(bag), after_flip=0.3,
+                               overrides={"rhex_sim": dict(FAULTS["imu_drop_10"])}))
+    assert s.success and s.thrusts == 1 and s.tail_lift_max <= 0.010, (s.message, s.thrusts, s.tail_lift_max)
+    att, truth = _by_stamp(bag, "/rhex/attitude"), _by_stamp(bag, "/rhex/ground_truth")
+    phases = sorted((st, m.phase) for st, (_, m) in _by_stamp(bag, "/rhex/flip_state").items())
+    first = [k for k, (_, p) in enumerate(phases) if p in (Phase.THRUST_I, Phase.THRUST_II)][0]
+    end = next(k for k in range(first, len(phases)) if phases[k][1] not in (Phase.THRUST_I, Phase.THRUST_II))
+    end = max(st for st, _ in phases[first:end] if st in att and st in truth)   # the first thrust's last sample
+    est, true = att[end][1], truth[end][1]
+    err = max(abs(est.velocity.x - true.velocity.x), abs(est.velocity.z - true.velocity.z))
+    assert err <= 3.0 * est.velocity_sigma, (err, est.velocity_sigma)
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
