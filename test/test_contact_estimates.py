@@ -94,7 +94,7 @@ def test_a_lost_sample_on_a_ramp_is_bridged_by_its_neighbours_mean():
         mean = ramp * (t - dt / 2)             # the sensor's mean over its period of a linear ramp
         v, _ = iv.update(level, np.array([mean, 0.0, 9.81]), t - last, at_rest=False)
         last = t
-    assert iv.lost == 25
+    assert iv.stream.lost == 25
     assert v[0] == pytest.approx(ramp * t ** 2 / 2, abs=1e-9)   # whereas a_next * gap is off by 25 * ramp * dt^2
 
 

@@ -80,6 +80,31 @@ def test_toe_speed_is_the_contact_points_velocity_along_the_ground():
         assert sigma[0] > 0.01
 
 
+def test_after_a_lost_sample_the_encoder_speed_is_extrapolated_half_a_period_not_a_whole_one():
+    """The encoders' speed is their mean over the last period; moved to the sample's time along the slope
+    since the previous sample. After a lost sample (two periods since it) the slope spans two periods: on a
+    hip speed ramp the toe speed is then that of the true hip speed, as without the loss, and the sigma the
+    same up to the smaller extrapolation (it used to extrapolate a whole period and halve both sigmas)."""
+    a, ramp = 0.6, 500.0                      # [rad/s^2] the hips accelerating, as in a thrust
+    hips = _armed_state(a)
+    reference = []
+    for lose in (False, True):
+        det, t = ToeContactDetector(R), 0.0
+        for k in range(1, 6):
+            t = k * DT
+            if lose and k == 4:
+                continue
+            mean = np.full(6, -ramp * (t - DT / 2))   # the count difference over the last period
+            e = det.update(a, 1.0, 0.0, np.zeros(3), 0.01, hips, mean, 2 * DT if lose and k == 5 else DT)
+        reference.append(e)
+    _, true_speed, true_sigma = chain(R, a, 1.0, np.zeros(3), 0.01, hips, np.full(6, -ramp * t), DT,
+                                      R.gyro_noise_density / math.sqrt(2 * DT))
+    regular, after_gap = reference
+    assert regular.toe_speed[0] == pytest.approx(true_speed[0], abs=1e-9)
+    assert after_gap.toe_speed[0] == pytest.approx(true_speed[0], abs=1e-9)
+    assert after_gap.toe_speed_sigma[0] == pytest.approx(regular.toe_speed_sigma[0], rel=0.15)
+
+
 def test_sigma_grows_with_the_velocity_sigma():
     a, hips = 0.6, _armed_state(0.6)
     low = chain(R, a, 1.0, np.zeros(3), 0.001, hips, np.zeros(6), DT, 0.01)[2][0]

@@ -35,6 +35,7 @@ from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import RobotParams
 from rhex_flip.spec import param, validate
 
+from .sample_period import SamplePeriod
 from .stiction import AccelerationStiction
 
 LEGS = 3
@@ -87,11 +88,12 @@ class ContactConfig:
 
 
 def chain(robot: RobotParams, pitch: float, pitch_rate: float, velocity, velocity_sigma: float,
-          hip_angle6, hip_speed6, dt: float, gyro_sigma: float):
+          hip_angle6, hip_speed6, period: float, gyro_sigma: float, extrapolation: float = 0.5):
     """(compression, toe speed, its sigma), each (3,), of every leg pair with the tail corner down.
 
     hip_speed6: the hip speeds at the sample's time (ToeContactDetector.update: an encoder's count
-    difference is the mean over the last period, half a period old).
+    difference is the mean over the last period, half a period old), extrapolated as
+    (1 + c) v_k - c v_prev with c = extrapolation; period: the encoders' sample period [s].
     """
     a, ad = pitch, pitch_rate
     phi, phid = kin.pair_angles(hip_angle6), kin.pair_mean(hip_speed6)
@@ -109,9 +111,12 @@ def chain(robot: RobotParams, pitch: float, pitch_rate: float, velocity, velocit
     vz = velocity[2] + d_i * math.cos(a) * ad
     lever = l_c / sg + r
     speed = vy + np.cos(g) / sg * vz - lever * gd
-    # encoder velocity: a difference of two quantised angles, each uniform over one count, extrapolated by
-    # half a period (1.5 v_k - 0.5 v_k-1: sqrt(2.5) of one difference's sigma); pairs average two
-    phid_sigma = robot.encoder_resolution / (math.sqrt(6.0) * dt) * math.sqrt(2.5 / robot.motors_per_pair)
+    # encoder velocity: a difference of two quantised angles, each uniform over one count, extrapolated
+    # ((1 + c) v_k - c v_prev: sqrt((1 + c)^2 + c^2) of one difference's sigma, sqrt(2.5) at c = 0.5); pairs
+    # average two
+    c = extrapolation
+    phid_sigma = (robot.encoder_resolution / (math.sqrt(6.0) * period)
+                  * math.sqrt(((1.0 + c) ** 2 + c ** 2) / robot.motors_per_pair))
     rate_sigma = math.hypot(gyro_sigma, phid_sigma)
     sigma = np.sqrt(velocity_sigma ** 2 * (1.0 + (np.cos(g) / sg) ** 2) + ((lever + np.abs(d_i)) * rate_sigma) ** 2)
     return compression, speed, sigma
@@ -127,6 +132,7 @@ class ToeContactDetector:
         self.latched = False   # kinematic: stuck with only the rear legs down (the paper's latch, Sec. V-C)
         self._run = 0   # kinematic: consecutive samples contradicting the present state
         self._last_speed = None
+        self.stream = SamplePeriod()
 
     def reset(self) -> None:
         self.stuck, self.latched, self._run, self._last_speed = False, False, 0, None
@@ -141,7 +147,8 @@ class ToeContactDetector:
     def update(self, pitch: float, pitch_rate: float, pitch_acceleration: float, velocity, velocity_sigma: float,
                hip_angle6, hip_speed6, dt: float) -> ToeContactEstimate:
         """One sample: attitude (alpha, alpha_dot, alpha_dd), body velocity from rest (world, m/s) and its
-        sigma, encoders (hip order), the sample period.
+        sigma, encoders (hip order), the time since the last sample [s] (more than one period after a lost
+        sample: the encoder and gyro figures stay those of one period).
 
         The hips' heights are those of the tail corner on the ground: the thrust keeps it there, and
         when the tail does rise the compression then reads high, so the spring-loaded tail constraint
@@ -150,13 +157,17 @@ class ToeContactDetector:
         """
         p, cfg = self.robot, self.cfg
         speed6 = np.asarray(hip_speed6, dtype=float)
+        self.stream.update(dt)
+        period = self.stream.period
         last, self._last_speed = self._last_speed, speed6
-        if last is not None:   # the encoders' mean over the last period, moved to the sample's time
-            speed6 = speed6 + 0.5 * (speed6 - last)
+        c = 0.0
+        if last is not None:   # the encoders' mean over the last period, moved half a period on along the slope
+            c = 0.5 * period / dt
+            speed6 = speed6 + c * (speed6 - last)
         contact = self.contacts(pitch, hip_angle6)
-        gyro_sigma = p.gyro_noise_density / math.sqrt(2.0 * dt)
+        gyro_sigma = p.gyro_noise_density / math.sqrt(2.0 * period)
         compression, speed, sigma = chain(p, pitch, pitch_rate, velocity, velocity_sigma, hip_angle6, speed6,
-                                          dt, gyro_sigma)
+                                          period, gyro_sigma, extrapolation=c)
         known = contact & np.isfinite(speed)
         if cfg.method == "acceleration":
             stuck, evidence, armed = self.acceleration.update(pitch, pitch_rate, pitch_acceleration, contact)

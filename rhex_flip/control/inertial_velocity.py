@@ -37,6 +37,7 @@ from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams
 
 from . import quaternion as quat
+from .sample_period import SamplePeriod
 
 REST_FILTER_TIME = 0.1   # [s] time constant of the at-rest mean of the specific force
 CURVATURE_SAMPLES = 10   # [samples] memory of the second differences' mean square (20 ms at 500 Hz)
@@ -55,8 +56,7 @@ class InertialVelocity:
         self._q_rest = None
         self._bias_like = 0.0      # [m/s] linear sum of the bias-like error terms
         self._attitude_sigma = 0.0  # [rad]
-        self.period = math.nan     # [s] the sensor's sample period, learnt from consecutive stamps
-        self.lost = 0              # samples bridged since construction
+        self.stream = SamplePeriod()
         self._gap_var = 0.0        # [(m/s)^2] the bridged periods' error variance since the last rest
         self._recent = []          # the last two samples' world acceleration [m/s^2] at one period's spacing
         self._curvature_ms = np.zeros(3)  # [(m/s^2)^2] mean square of their second difference, per axis
@@ -104,17 +104,11 @@ class InertialVelocity:
         return self.velocity.copy(), self.sigma
 
     def _track_period(self, dt: float) -> float:
-        """Learn the sample period and the second differences of regularly spaced samples; return the
+        """Track the sample period and the second differences of regularly spaced samples; return the
         time [s] of the samples lost before this one (0 when it follows the last by one period)."""
-        if not math.isfinite(self.period):
-            self.period = dt
-        regular = dt <= 1.5 * self.period
-        if not regular:
-            lost = max(round(dt / self.period) - 1, 1)
-            self.lost += lost
+        if self.stream.update(dt):
             self._recent = [self.acceleration.copy()]
-            return dt - self.period
-        self.period += 0.05 * (dt - self.period)
+            return dt - self.stream.period
         self._recent.append(self.acceleration.copy())
         if len(self._recent) == 3:
             a0, a1, a2 = self._recent

@@ -107,7 +107,7 @@ class AttitudeEstimatorNode(Node):
         self._last_ns = t
         self.diag.tick()
         self.diag.counters.update(resets=self.est.resets, impacts=self.est.impacts, relevels=self.est.relevels,
-                                  inexact_sync=self.sync.inexact, bridged_samples=self.est.velocity.lost)
+                                  inexact_sync=self.sync.inexact, bridged_samples=self.est.velocity.stream.lost)
         self.publish(imu, e)
 
     def publish(self, raw: Imu, e):
