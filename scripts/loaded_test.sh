@@ -8,7 +8,7 @@ source scripts/env.sh
 out=$(mktemp -d /tmp/rhex_loaded.XXXXXX)
 done_flag=$out/done
 # The sweeps in a session of their own: the end stops their whole process group (sweep, workers, trials and
-# nodes) as Ctrl-C would; a SIGINT to flip_sweep alone left its workers running trials after the script.
+# nodes) with SIGTERM, a stop as Ctrl-C's (a background job of a script ignores SIGINT).
 setsid bash -c 'while [ ! -f "$1" ]; do
     scripts/ros2run rhex_flip flip_sweep --jobs 2 --seeds 20 --scenarios linoleum,carpet --out "$2/sweep_$RANDOM" \
       > /dev/null 2>&1
@@ -20,7 +20,7 @@ python -m pytest test -q -p no:cacheprovider "$@"
 rc=$?
 touch "$done_flag"
 kill "${hogs[@]}" 2>/dev/null
-kill -INT -- "-$sweeps" 2>/dev/null
+kill -TERM -- "-$sweeps" 2>/dev/null
 for _ in $(seq 30); do kill -0 -- "-$sweeps" 2>/dev/null || break; sleep 1; done
 kill -KILL -- "-$sweeps" 2>/dev/null
 wait "$sweeps" 2>/dev/null

@@ -208,45 +208,87 @@ def test_params_are_checked_before_any_trial_runs(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
-def test_a_killed_sweep_leaves_no_worker_sweeping_on(tmp_path):
-    """SIGKILL of flip_sweep mid-run: its workers end too (they had swept on for minutes, loading the
-    machine)."""
-    import os
-    import signal
+def _children(pid):
+    import subprocess
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    return [int(p) for p in out]
+
+
+def _running(pid):
+    """Not gone, and not a zombie awaiting its reaper."""
+    from pathlib import Path
+    stat = Path(f"/proc/{pid}/stat")
+    return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _sweep_in_its_first_trials(out, *extra):
+    """flip_sweep (2 workers, 20 linoleum seeds: ~100 s of trials each) a few seconds into its workers' first
+    trials; (process, its children: the workers and multiprocessing's helper)."""
     import subprocess
     import time
-    from pathlib import Path
-
     from rhex_flip.trial.processes import executable
-
-    def children(pid):
-        out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
-        return [int(p) for p in out]
-
-    def running(pid):   # not gone, and not a zombie awaiting its reaper
-        stat = Path(f"/proc/{pid}/stat")
-        return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
-
-    exe = executable("flip_sweep")
-    proc = subprocess.Popen([str(exe), "--jobs", "2", "--seeds", "6", "--scenarios", "linoleum", "--out",
-                             str(tmp_path / "sweep")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen([str(executable("flip_sweep")), "--jobs", "2", "--seeds", "20", "--scenarios", "linoleum",
+                             "--out", str(out), *extra], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    logs = []
-    while time.monotonic() < deadline and len(logs) < 2:   # until both workers have started (their logs)
-        logs = list((tmp_path / "sweep").glob("**/*worker*"))
+    while time.monotonic() < deadline and len(list(out.glob("bags/*"))) < 2:   # both workers recording
         time.sleep(0.2)
-    time.sleep(3.0)                                        # into their first trials (one process each)
-    left = children(proc.pid)                              # the workers (and multiprocessing's helper)
+    time.sleep(2.0)                                        # into their first trials (one process each)
+    left = _children(proc.pid)
     assert len(left) >= 2, left
-    proc.kill()
-    proc.wait()
-    deadline = time.monotonic() + 5.0   # SIGTERM at once: well before their trials would end by themselves
-    while time.monotonic() < deadline and any(running(p) for p in left):
+    return proc, left
+
+
+def _gone_within(pids, seconds):
+    """The pids still running after `seconds` (SIGKILLed then, so that a failure leaves none behind)."""
+    import os
+    import signal
+    import time
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and any(_running(p) for p in pids):
         time.sleep(0.2)
-    alive = [p for p in left if running(p)]
+    alive = [p for p in pids if _running(p)]
     for p in alive:
         os.kill(p, signal.SIGKILL)
-    assert not alive, f"{len(alive)} of {len(left)} processes still running 5 s after the sweep was killed"
+    return alive
+
+
+def test_a_killed_sweep_leaves_no_worker_sweeping_on(tmp_path):
+    """SIGKILL of flip_sweep mid-run: its workers end too (they had swept on for minutes, loading the
+    machine), each once it has stopped its trial (SIGTERM from the kernel at the parent's death)."""
+    proc, left = _sweep_in_its_first_trials(tmp_path / "sweep")
+    proc.kill()
+    proc.wait()
+    bound = sweep.STOP_GRACE + 10.0   # each stops in ~1-3 s; one that does not is ended by its own alarm
+    alive = _gone_within(left, bound)
+    assert not alive, f"{len(alive)} of {len(left)} processes still running {bound} s after the sweep was killed"
+
+
+def test_a_sigterm_to_the_sweep_alone_stops_its_trials_with_their_bags_closed(tmp_path):
+    """SIGTERM to flip_sweep only (a service manager, `timeout`, `kill`): exit 143 with the table of the trials
+    that ended, the running trials stopped as Ctrl-C stops flip_trial, and every bag a valid one holding the
+    ground truth up to the stop (SIGTERM had killed the sweep at once, its workers' bags left unclosed)."""
+    import signal
+    import time
+    from pathlib import Path
+    from rosbags.highlevel import AnyReader
+    out = tmp_path / "sweep"
+    proc, left = _sweep_in_its_first_trials(out, "--keep-bags")
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and sum(f.stat().st_size > 2**18 for f in out.glob("bags/*/*.mcap")) < 2:
+        time.sleep(0.2)                        # both trials running: their bags' first chunks written
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=sweep.STOP_GRACE + 30)
+    assert proc.returncode == 128 + signal.SIGTERM, err[-2000:]
+    assert "interrupted (SIGTERM)" in err
+    assert not _gone_within(left, 5.0)
+    done = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    bags = sorted((out / "bags").iterdir())
+    assert len(bags) >= len(done) + 2, (bags, done)   # the two stopped trials' bags besides the ended ones'
+    for bag in bags:   # metadata.yaml written (a writer that never closed leaves none) and the messages readable
+        with AnyReader([Path(bag)]) as r:
+            truth = [c for c in r.connections if c.topic == "/rhex/ground_truth"]
+            assert sum(1 for _ in r.messages(connections=truth)) == sum(c.msgcount for c in truth) > 0, bag
+    assert (out / "sweep.md").is_file() == bool(done)
 
 
 def test_a_sweep_on_a_local_dask_cluster_gives_the_rows_of_the_local_pool(tmp_path):

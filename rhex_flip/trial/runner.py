@@ -302,7 +302,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
 
         executor.add_node(client)
         with BagRecorder(client, bag) as recorder:
-            _start_when_connected(client, executor, recorder, procs, t_wall, opts.wall_timeout)
+            _start_when_connected(client, executor, recorder, procs, t_wall, opts.wall_timeout, stop)
             verdict = _drive(client, executor, opts, killer, t_wall, stop)
             if not stop():   # a stop (Ctrl-C) closes the bag now: lingering on took 1.5 s of sim time more
                 _linger(executor, client, opts, t_wall, killer)
@@ -320,7 +320,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             logs = keep_logs(Path(tmp.name), procs, bag)
         tmp.cleanup()
     summary.wall_time = time.monotonic() - t_wall
-    if procs and not summary.sim_time:
+    if procs and not summary.sim_time and not stop():
         raise TrialError("the simulation never ran; node logs:\n" + "\n".join(f"--- {n}\n{t}" for n, t in logs.items()))
     return summary
 
@@ -368,11 +368,14 @@ def _call(client: _Client, executor, service, procs, timeout: float = SERVICE_TI
                              f"logs/ in the bag folder)")
 
 
-def _start_when_connected(client: _Client, executor, recorder: BagRecorder, procs, t_wall, wall_timeout):
-    """Start the (paused) simulator once every node is up and every recorded topic has its publisher."""
+def _start_when_connected(client: _Client, executor, recorder: BagRecorder, procs, t_wall, wall_timeout, stop):
+    """Start the (paused) simulator once every node is up and every recorded topic has its publisher (not
+    after stop())."""
     start = client.start
     wanted = [t for t in recorder.counts if not t.startswith("/self_right")]
     while time.monotonic() - t_wall < wall_timeout:
+        if stop():
+            return
         executor.spin_once(timeout_sec=0.02)
         check_alive(procs)
         names = set(client.get_node_names())

@@ -27,7 +27,9 @@ import math
 import multiprocessing as mp
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -37,6 +39,8 @@ from rhex_flip.trial.sweep_scenarios import DEFAULT_SCENARIOS, FAULTS, PLANTS, S
 from rhex_flip.trial.sweep_table import markdown, summarise, write_csv
 
 TRIAL_KINDS = ("ros", "closed-loop")
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_GRACE = 30.0   # [s] for the workers to stop their trials and close their bags (~1-2 s each, measured)
 
 
 # -- worker processes ---------------------------------------------------------------------------------
@@ -85,14 +89,31 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     sys.stderr = os.fdopen(2, "w", buffering=1)
     join_domain(domain_id)
     from rhex_flip.trial.processes import end_with_parent
-    end_with_parent()   # a killed flip_sweep leaves no worker sweeping on
-    while (task := tasks.get()) is not None:
-        results.put(run_task(task, index, domain_id, keep_bags, sim_timeout, sim_params, params))
+    end_with_parent()   # a killed flip_sweep leaves no worker sweeping on: SIGTERM, a stop as below
+    stopping = threading.Event()
+
+    def stop(signum, frame):
+        """Stop the running trial as flip_trial does (its bag closed), then take no more; a worker still
+        there STOP_GRACE later ends by SIGALRM (the parent, killed, may not be there to end it)."""
+        if not stopping.is_set():
+            signal.alarm(int(STOP_GRACE))
+        stopping.set()
+    for sig in STOP_SIGNALS:
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, stop)
+    while (task := tasks.get()) is not None and not stopping.is_set():
+        record = run_task(task, index, domain_id, keep_bags, sim_timeout, sim_params, params, stopping.is_set)
+        if stopping.is_set():
+            print(f"flip_sweep worker {index}: stopped during {record['scenario']} s{record['seed']}: "
+                  f"not recorded", file=sys.stderr)
+            break
+        results.put(record)
 
 
 def run_task(task: tuple, worker: int, domain_id: int, keep_bags: bool, sim_timeout: float | None,
-             sim_params: str | None = None, params=()) -> dict:
-    """One trial of the sweep (in a worker whose ROS_DOMAIN_ID is domain_id); its record, also on failure."""
+             sim_params: str | None = None, params=(), stop=lambda: False) -> dict:
+    """One trial of the sweep (in a worker whose ROS_DOMAIN_ID is domain_id); its record, also on failure.
+    stop(): an early-stop request for a ROS trial (runner.run_trial's)."""
     from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial  # after the domain is set
     surface, controller, seed, bag, fault, plant, kind, random = task
     record = {"scenario": Scenario(surface, controller, fault, plant, random).name, "surface": surface,
@@ -115,7 +136,7 @@ def run_task(task: tuple, worker: int, domain_id: int, keep_bags: bool, sim_time
                                 sim_params_file=trial_sim_params, overrides=overrides)
             if sim_timeout:
                 opts.sim_timeout = sim_timeout
-            record.update(run_trial(opts).as_dict())
+            record.update(run_trial(opts, stop=stop).as_dict())
         record["error"] = None
     except (TrialError, Exception) as exc:  # one bad trial must not end the sweep
         record.update(error=f"{type(exc).__name__}: {exc}", wall_time=time.monotonic() - t0)
@@ -235,12 +256,27 @@ def _run_pool(tasks, logs: Path, jobs: int, domain_base: int, trial_args: tuple,
                 continue
             done += 1
             collect(r)
-    finally:
+    except BaseException:   # interrupted: each worker stops its trial and closes its bag, however we were told
         for w in workers:
-            w.join(timeout=10.0)
             if w.is_alive():
-                w.terminate()
-                w.join()
+                os.kill(w.pid, signal.SIGTERM)
+        _join(workers, STOP_GRACE)
+        raise
+    _join(workers, 10.0)
+
+
+def _join(workers, timeout: float) -> None:
+    """Wait up to `timeout` [s] for all workers, then end those left (SIGTERM, then SIGKILL)."""
+    deadline = time.monotonic() + timeout
+    for w in workers:
+        w.join(timeout=max(deadline - time.monotonic(), 0.0))
+    for w in workers:
+        if w.is_alive():
+            w.terminate()
+            w.join(timeout=5.0)
+        if w.is_alive():
+            w.kill()
+            w.join()
 
 
 def _randomised(name: str) -> str:
@@ -325,17 +361,20 @@ def table_only(out: Path | None, scenarios: list[Scenario]) -> int:
     return 0
 
 
-INTERRUPTED = 130   # exit code after Ctrl-C (128 + SIGINT), as a shell reports it
-
-
-def _interrupted(out: Path, scenarios: list[Scenario], total: int) -> int:
-    """Ctrl-C: the trials that ended are in trials.jsonl; their table is written as --table-only would."""
+def _interrupted(out: Path, scenarios: list[Scenario], total: int, signum: int) -> int:
+    """Ctrl-C or SIGTERM: the trials that ended are in trials.jsonl; their table is written as --table-only
+    would. Exit code 128 + the signal's number, as a shell reports it."""
     log = out / "trials.jsonl"
     done = sum(1 for line in log.read_text().splitlines() if line.strip()) if log.is_file() else 0
-    print(f"\nflip_sweep: interrupted after {done} of {total} trials ({log})", file=sys.stderr)
+    print(f"\nflip_sweep: interrupted ({signal.Signals(signum).name}) after {done} of {total} trials ({log})",
+          file=sys.stderr)
     if done:
         table_only(out, scenarios)
-    return INTERRUPTED
+    return 128 + signum
+
+
+def _on_sigterm(signum, frame):
+    raise KeyboardInterrupt(signum)
 
 
 def main(argv=None) -> int:
@@ -375,6 +414,7 @@ def main(argv=None) -> int:
           + (f" (random plants: {args.randomize})" if args.randomize else "") + f" = {total} trials, "
           f"{args.jobs} worker(s) -> {out}", file=sys.stderr)
     t0 = time.monotonic()
+    signal.signal(signal.SIGTERM, _on_sigterm)   # as Ctrl-C: a stop, not a crash
     try:
         records = run_sweep(scenarios, seeds, out, args.jobs, args.domain_base, args.keep_bags, args.sim_timeout,
                             Progress(total), str(Path(args.sim_params).resolve()) if args.sim_params else None,
@@ -382,8 +422,8 @@ def main(argv=None) -> int:
     except (FileExistsError, RuntimeError) as exc:
         print(f"flip_sweep: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return _interrupted(out, scenarios, total)
+    except KeyboardInterrupt as stop:
+        return _interrupted(out, scenarios, total, stop.args[0] if stop.args else signal.SIGINT)
     wall = time.monotonic() - t0
     rows = summarise(records, scenarios)
     write_csv(rows, out / "sweep.csv")
