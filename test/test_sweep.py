@@ -291,6 +291,23 @@ def test_a_sigterm_to_the_sweep_alone_stops_its_trials_with_their_bags_closed(tm
     assert (out / "sweep.md").is_file() == bool(done)
 
 
+def test_two_sweeps_asked_for_the_same_domain_run_side_by_side_apart(tmp_path):
+    """Two flip_sweeps on one machine with the same --domain-base: each worker claims a domain no other run
+    holds (trial.domains), so both trials run as one alone does. Sharing the domain, the same pair had one
+    sweep's goals refused (the other graph's robot was moving) and the other's seed changed."""
+    import subprocess
+    from rhex_flip.trial.processes import executable
+    outs = [tmp_path / name for name in ("a", "b")]
+    procs = [subprocess.Popen([str(executable("flip_sweep")), "--jobs", "1", "--seeds", "1", "--scenarios", "linoleum",
+                               "--domain-base", "45", "--out", str(out)], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True) for out in outs]
+    errs = [p.communicate(timeout=600)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [e[-1000:] for e in errs]
+    (a,), (b,) = (records(out) for out in outs)
+    assert a["domain_id"] != b["domain_id"]
+    assert a["success"] and (a["max_pitch"], a["sim_time"], a["thrusts"]) == (b["max_pitch"], b["sim_time"], b["thrusts"])
+
+
 def test_a_sweep_on_a_local_dask_cluster_gives_the_rows_of_the_local_pool(tmp_path):
     """--cluster local: each trial a task on a 2-worker LocalCluster (a ROS trial on the simulated robot and a
     closed-loop one on the model plant); the same records and rows as the local pool's, each worker on its own

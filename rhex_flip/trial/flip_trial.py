@@ -19,6 +19,7 @@ import sys
 
 from rhex_flip.model.params import ParameterError, surface_path
 from rhex_flip.nodes.scheduling import fifo_allowed
+from rhex_flip.trial import domains
 from rhex_flip.trial.report import write_report
 from rhex_flip.trial.runner import TrialError, TrialOptions, run_trial
 
@@ -61,9 +62,9 @@ def parse_args(argv):
     p.add_argument("--no-animation", action="store_true", help="skip the animation (animation.gif)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object, the last line")
     p.add_argument("--domain", default="own",
-                   help="ROS domain of the trial's graph: 'own' (default: a domain of its own, from the process "
-                        "id, discovery on this machine only, so that trials side by side and a running graph do "
-                        "not talk to each other), 'ambient' (ROS_DOMAIN_ID as set, to watch with ros2 tools) or "
+                   help="ROS domain of the trial's graph: 'own' (default: a domain 1-101 no other trial or sweep on "
+                        "this machine holds, discovery on this machine only, so that trials side by side and a "
+                        "running graph do not talk to each other), 'ambient' (ROS_DOMAIN_ID as set, to watch with ros2 tools) or "
                         "a number 0-232")
     args = p.parse_args(argv)
     if args.single_process:
@@ -81,13 +82,12 @@ def _use_domain(choice: str) -> int | None:
     if choice == "ambient":
         return None
     if choice == "own":
-        domain = 1 + os.getpid() % 100
+        domain = domains.claim(1 + os.getpid() % len(domains.DOMAINS))
     elif choice.isdigit() and 0 <= int(choice) <= 232:
         domain = int(choice)
     else:
         raise ValueError(f"--domain {choice!r} must be 'own', 'ambient' or a number 0-232")
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    domains.use(domain)
     return domain
 
 

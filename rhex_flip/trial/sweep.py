@@ -5,9 +5,9 @@ A scenario is SURFACE[:CONTROLLER][@PLANT][+FAULT] (trial.sweep_scenarios);
 list of plants. Trials run in --jobs worker processes
 (multiprocessing 'spawn'). A ROS trial (--trial ros, the default) runs the
 five nodes in the worker's process, lockstep on sim time (run_trial,
-single_process=True), each worker on its own ROS 2 domain (ROS_DOMAIN_ID =
---domain-base + worker index, discovery on localhost only) set before rclpy
-is imported. A closed-loop trial (--trial closed-loop; always on the model
+single_process=True), each worker on its own ROS 2 domain (worker i prefers
+--domain-base + i and skips any another run on this machine holds:
+trial.domains; discovery on localhost only) set before rclpy is imported. A closed-loop trial (--trial closed-loop; always on the model
 plant, whose stick the paper reads from the true toe velocity) runs the same
 controller cores without ROS (rhex_flip.closed_loop.run_flip). Either is
 deterministic in its seed.
@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 from rhex_flip.model.params import ParameterError, load_surface
-from rhex_flip.trial import param_overrides, random_plants
+from rhex_flip.trial import domains, param_overrides, random_plants
 from rhex_flip.trial.sweep_scenarios import DEFAULT_SCENARIOS, FAULTS, PLANTS, Scenario
 from rhex_flip.trial.sweep_table import markdown, summarise, write_csv
 
@@ -68,11 +68,13 @@ def random_plant_file(surface: str, k: int, sim_params: str | None, bag: str) ->
     return plant, str(path)
 
 
-def join_domain(domain_id: int) -> None:
-    """In a worker, before rclpy starts there: its own ROS domain, discovery on this machine only."""
-    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+def join_domain(preferred: int) -> int:
+    """In a worker, before rclpy starts there: a ROS domain of its own on this machine (the preferred one
+    unless another run holds it: trial.domains), discovery on this machine only; returns it."""
+    domain_id = domains.claim(preferred)
+    domains.use(domain_id)
     os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+    return domain_id
 
 
 def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_timeout: float | None, log: str,
@@ -87,7 +89,7 @@ def _worker(index: int, domain_id: int, tasks, results, keep_bags: bool, sim_tim
     os.close(fd)
     sys.stdout = os.fdopen(1, "w", buffering=1)
     sys.stderr = os.fdopen(2, "w", buffering=1)
-    join_domain(domain_id)
+    domain_id = join_domain(domain_id)
     from rhex_flip.trial.processes import end_with_parent
     end_with_parent()   # a killed flip_sweep leaves no worker sweeping on: SIGTERM, a stop as below
     stopping = threading.Event()
@@ -322,8 +324,9 @@ def parse_args(argv):
                         "(tcp://host:8786; workers with one thread each) or 'local' (a LocalCluster of --jobs "
                         "workers); each worker on its own ROS domain. Default: the local worker pool")
     p.add_argument("--out", help="output folder (default trials/sweep_<time>)")
-    p.add_argument("--domain-base", type=int, help="ROS_DOMAIN_ID of worker 0; worker i uses base + i "
-                                                   "(default derived from the process id)")
+    p.add_argument("--domain-base", type=int, help="ROS_DOMAIN_ID worker 0 prefers; worker i base + i, or the "
+                                                   "next one no other run on this machine holds (default "
+                                                   "derived from the process id)")
     bags = p.add_mutually_exclusive_group()
     bags.add_argument("--no-bags", dest="keep_bags", action="store_false",
                       help="delete each bag once summarised (the default)")
