@@ -17,6 +17,7 @@ from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.trial.bag_io import load_trial
 from rhex_flip.trial.processes import executable
+from rhex_flip.trial.runner import TrialOptions
 
 ROBOT = load_robot()
 LINO = load_surface("linoleum")
@@ -118,7 +119,8 @@ def test_the_closed_loop_fit_on_linoleum_reads_the_plant_s_friction_and_the_flip
 def test_flip_trial_estimate_friction_reports_the_fit_from_the_graph(tmp_path):
     """The installed flip_trial, one process: FlipState carries the fit, the JSON its end value."""
     out = subprocess.run([executable("flip_trial"), "--estimate-friction", "--single-process", "--no-report",
-                          "--json", "--bag", str(tmp_path / "bag")], capture_output=True, text=True, timeout=300)
+                          "--json", "--bag", str(tmp_path / "bag")], capture_output=True, text=True,
+                         timeout=TrialOptions().wall_timeout + 60.0)   # past the trial's own bound: its message
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["success"] and summary["mu_t_estimate"] == pytest.approx(LINO.mu_t, abs=0.05)

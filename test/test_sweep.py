@@ -305,7 +305,8 @@ def test_two_sweeps_asked_for_the_same_domain_run_side_by_side_apart(tmp_path):
     assert [p.returncode for p in procs] == [0, 0], [e[-1000:] for e in errs]
     (a,), (b,) = (records(out) for out in outs)
     assert a["domain_id"] != b["domain_id"]
-    assert a["success"] and (a["max_pitch"], a["sim_time"], a["thrusts"]) == (b["max_pitch"], b["sim_time"], b["thrusts"])
+    same = ("max_pitch", "sim_time", "thrusts")
+    assert a["success"] and [a[k] for k in same] == [b[k] for k in same]
 
 
 def test_a_sweep_on_a_local_dask_cluster_gives_the_rows_of_the_local_pool(tmp_path):

@@ -29,6 +29,8 @@ from rhex_flip.trial.runner import TrialOptions, run_trial
 from rhex_flip_msgs.msg import FlipState
 from ros_helpers import RosContext
 
+# [s] a flip_trial subprocess's bound: past the trial's own wall_timeout, so that its message, not ours, says why
+TRIAL_TIMEOUT = TrialOptions().wall_timeout + 60.0
 FAST_TOPICS = ["/imu/data_raw", "/imu/data", "/joint_states", "/motor/duty", "/rhex/hip_torque", "/rhex/attitude",
                "/rhex/toe_contact", "/rhex/flip_state", "/rhex/ground_truth", "/clock"]
 
@@ -443,7 +445,8 @@ def _real_time_trial(tmp_path, *args):
     /imu/data_raw, /joint_states and /rhex/hip_torque as (log time, stamp) arrays [s]."""
     t0 = time.time()
     out = subprocess.run([flip_trial_exe(), "--realtime", "--no-report", "--json", "--bag", str(tmp_path / "rt"),
-                          *args], capture_output=True, text=True, timeout=300)
+                          *args], capture_output=True, text=True,
+                         timeout=TRIAL_TIMEOUT)
     t1 = time.time()
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
@@ -520,7 +523,8 @@ def test_a_real_time_trial_in_one_process_runs_and_records_on_the_wall_clock(tmp
 
 def test_an_autonomous_trial_sends_no_goal_and_the_optimizer_flips_the_robot_itself(tmp_path):
     out = subprocess.run([flip_trial_exe(), "--autonomous", "--single-process", "--no-report", "--json",
-                          "--bag", str(tmp_path / "auto")], capture_output=True, text=True, timeout=300)
+                          "--bag", str(tmp_path / "auto")], capture_output=True, text=True,
+                         timeout=TRIAL_TIMEOUT)
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["success"] and summary["thrusts"] == 1 and summary["message"] == "flipped (auto_right)"

@@ -6,11 +6,13 @@ list of plants. Trials run in --jobs worker processes
 (multiprocessing 'spawn'). A ROS trial (--trial ros, the default) runs the
 five nodes in the worker's process, lockstep on sim time (run_trial,
 single_process=True), each worker on its own ROS 2 domain (worker i prefers
---domain-base + i and skips any another run on this machine holds:
-trial.domains; discovery on localhost only) set before rclpy is imported. A closed-loop trial (--trial closed-loop; always on the model
-plant, whose stick the paper reads from the true toe velocity) runs the same
-controller cores without ROS (rhex_flip.closed_loop.run_flip). Either is
-deterministic in its seed.
+--domain-base + i and skips any that another run on this machine holds:
+trial.domains; discovery on localhost only) set before rclpy is imported. A
+closed-loop trial (--trial closed-loop; always on the model plant, whose
+stick the paper reads from the true toe velocity) runs the same controller
+cores without ROS (rhex_flip.closed_loop.run_flip). Either is deterministic
+in its seed. Ctrl-C or SIGTERM stops the sweep: each worker stops its running
+trial (its bag closed), and the table of the ended trials is written.
 
 Writes into --out: logs/worker_<i>.log (the nodes' console output), trials.jsonl (one TrialSummary JSON object per trial, in
 completion order; failed runs carry "error"), sweep.csv and sweep.md (one row
