@@ -71,6 +71,7 @@ EXECUTABLES = {
     "latency_bench": "rhex_flip.bench.latency_bench:main",
     "shell_bench": "rhex_flip.bench.shell_bench:main",
     "open_loop_tuning": "rhex_flip.bench.open_loop_tuning:main",
+    "pumping": "rhex_flip.bench.pumping:main",
 }
 
 

@@ -21,7 +21,7 @@ class _Node:
                 node.published.append(msg)
         return _Pub()
 
-    def create_timer(self, period, callback):
+    def create_timer(self, period, callback, clock=None):
         self.publish_now = callback
 
     def get_logger(self):

@@ -1,7 +1,7 @@
 """The simulated hardware's lockstep protocol and message faults, without ROS."""
 import math
 
-from rhex_flip.sim.lockstep import Action, Lockstep
+from rhex_flip.sim.lockstep import Action, FollowerPace, Lockstep
 from rhex_flip.sim.message_faults import SensorMessageFaults
 
 
@@ -71,6 +71,32 @@ def test_holds_while_the_follower_lags_and_steps_when_it_catches_up():
     assert lock.timeout(100.0) is Action.NONE
     assert lock.follower(0.02, 0.1) is Action.NONE   # still 80 ms behind
     assert lock.follower(0.06, 0.1) is Action.STEP and not lock.held
+
+
+def test_a_follower_that_lost_the_samples_after_its_last_report_still_releases_the_hold():
+    # The simulator steps until the follower is 50 ms behind; the follower got samples 1..23 but lost 24-30
+    # (the last paced report was sample 20): the count alone would leave both waiting for ever.
+    lock, pace = Lockstep(answer_timeout=0.2, follower_window=0.05), FollowerPace(every=5)
+    reported = [k for k in range(1, 24) if pace.sample(k * 2_000_000) is not None]
+    assert reported == [5, 10, 15, 20]
+    lock.follower(0.040, 0.040)
+    assert lock.before_step(0.092) is Action.HOLD   # sample 46 is due, the follower is at 40 ms
+    assert pace.refresh() == 23 * 2_000_000 and pace.refresh() is None   # the newest, once
+    assert lock.follower(23 * 0.002, 0.092) is Action.STEP
+
+
+def test_says_what_it_waits_for():
+    lock = Lockstep(answer_timeout=0.2, follower_window=0.05, running=False)
+    assert lock.describe(1.0, 0.0) == "paused at t = 1.000 s until rhex_sim/start"
+    lock.start()
+    lock.released(1.002, awaited=1_002_000_000, wall=10.0)
+    assert lock.describe(1.002, 13.5) == "awaiting the answer to the sample at t = 1.002 s for 3.5 s of wall time"
+    lock.answer(1_002_000_000)
+    assert lock.describe(1.002, 13.5) == "stepping at t = 1.002 s"
+    lock.follower(0.9, 1.002)
+    assert lock.before_step(1.002) is Action.HOLD
+    assert lock.describe(1.002, 14.0) == ("held at t = 1.002 s: the follower has reached t = 0.900 s, more than "
+                                          "0.05 s behind")
 
 
 def test_reset_forgets_what_was_released():

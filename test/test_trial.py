@@ -350,7 +350,7 @@ def test_a_graph_that_has_not_answered_yet_gets_the_startup_allowance_not_the_st
 
     from rhex_flip.trial import runner
     monkeypatch.setattr(runner, "STARTUP_STALL", 0.6)
-    client = SimpleNamespace(t=0.0, t_answered=-math.inf, attitude={}, t0_ns=0)
+    client = SimpleNamespace(t=0.0, t_answered=-math.inf, attitude={}, t0_ns=0, sim_lockstep="")
     watch = runner._StallWatch(client, TrialOptions(stall_timeout=0.2))
     time.sleep(0.35)
     watch.check()   # past stall_timeout, within the allowance: no error
@@ -358,9 +358,10 @@ def test_a_graph_that_has_not_answered_yet_gets_the_startup_allowance_not_the_st
     with pytest.raises(TrialError, match="for 0.6 s"):
         watch.check()
     client.t_answered = 0.0
+    client.sim_lockstep = "held at t = 0.000 s: the follower has reached t = -0.200 s, more than 0.1 s behind"
     watch = runner._StallWatch(client, TrialOptions(stall_timeout=0.2))
     time.sleep(0.3)
-    with pytest.raises(TrialError, match="for 0.2 s"):
+    with pytest.raises(TrialError, match="for 0.2 s .*rhex_sim says: held at t = 0.000 s: the follower"):
         watch.check()
 
 

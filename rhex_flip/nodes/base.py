@@ -16,10 +16,12 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Callable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -247,7 +249,10 @@ def declare_sync_timeout(node: Node) -> int:
 
 
 class Diagnostics:
-    """Publishes one DiagnosticStatus on /diagnostics at 1 Hz: rate, counters, last error.
+    """Publishes one DiagnosticStatus on /diagnostics at 1 Hz of wall time: rate, counters, last error.
+
+    Wall time, not the node's clock: a lockstep simulation whose sim time
+    stands still (a stalled graph) is when its health matters most.
 
     The level says how the node did in the period just past: ERROR when it
     had errors and did nothing else (it drops everything), WARN with the
@@ -261,13 +266,14 @@ class Diagnostics:
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.counters: dict[str, int] = {}
         self.values: dict[str, float] = {}
+        self.report: Callable[[], dict[str, str]] | None = None   # more values in words, asked at each publication
         self.last_error = ""
         self._last_error_t = None   # [s, monotonic] when last_error happened
         self._period_error = ""     # the last error of the current period ("" none)
         self._ticks = 0
         self._t0 = time.monotonic()
         self._logged = -math.inf  # [s, monotonic] of the last error logged
-        node.create_timer(period, self._publish)
+        node.create_timer(period, self._publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def tick(self):
         """Count one main-loop iteration (for the rate)."""
@@ -307,6 +313,8 @@ class Diagnostics:
                           KeyValue(key="last_error_age_s", value=f"{now - self._last_error_t:.1f}")]
         st.values += [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         st.values += [KeyValue(key=k, value=f"{v:.6g}") for k, v in sorted(self.values.items())]
+        if self.report is not None:
+            st.values += [KeyValue(key=k, value=v) for k, v in self.report().items()]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self._node.get_clock().now().to_msg()
         self._pub.publish(msg)

@@ -119,6 +119,8 @@ class RhexSimNode(Node):
         self.z_rest = float(self.sim.sample().truth.position[2])
         self.latch = DutyLatch(timeout, delay_steps=1 if self.mode == "lockstep" else 0)
         self.diag = Diagnostics(self, "simulated hardware")
+        if self.mode == "lockstep":
+            self.diag.report = lambda: {"lockstep": self.lock.describe(self.sim.time, self.wall_s())}
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         out = stream_qos()
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", out)

@@ -107,8 +107,51 @@ class Lockstep:
             return Action.NONE
         return Action.STEP if self.ever_answered else Action.REPUBLISH
 
+    def describe(self, sim_time: float, wall: float) -> str:
+        """What the simulator is waiting for, in words (its diagnostics: a stalled trial says why)."""
+        if not self.running:
+            return f"paused at t = {sim_time:.3f} s until rhex_sim/start"
+        if self.held:
+            return (f"held at t = {sim_time:.3f} s: the follower has reached t = {self.follower_t:.3f} s, more than "
+                    f"{self.follower_window:g} s behind")
+        if not self.answered and self.published_wall is not None:
+            return (f"awaiting the answer to the sample at t = {self.released_t:.3f} s for "
+                    f"{wall - self.published_wall:.1f} s of wall time")
+        return f"stepping at t = {sim_time:.3f} s"
+
     def reset(self) -> None:
         """The simulator was reset: nothing released yet, the controller must answer anew."""
         self.released_t = -math.inf
         self.released_awaits = False
         self.ever_answered = False
+
+
+class FollowerPace:
+    """The follower's side: which sample stamps it reports to the simulator (rhex_sim/follower).
+
+    Every `every`-th sample it receives is reported at once (pacing costs one
+    message per `every` samples), and refresh(), called on a wall-clock timer,
+    reports the newest sample if it is not reported yet: a follower that lost
+    the samples after the last paced one would otherwise leave the simulator
+    held for ever, each waiting for the other.
+    """
+
+    def __init__(self, every: int = 5):
+        self.every = every
+        self.received = 0
+        self.newest = None      # the newest sample's stamp [ns]
+        self.reported = None    # the last reported stamp [ns]
+
+    def sample(self, stamp_ns: int) -> int | None:
+        """A sample arrived: the stamp to report now, or None."""
+        self.received += 1
+        self.newest = stamp_ns
+        return self._report() if self.received % self.every == 0 else None
+
+    def refresh(self) -> int | None:
+        """The newest stamp if it has not been reported, else None."""
+        return self._report() if self.newest is not None and self.newest != self.reported else None
+
+    def _report(self) -> int:
+        self.reported = self.newest
+        return self.newest

@@ -20,13 +20,16 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from action_msgs.msg import GoalStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionClient
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rhex_flip import suite
 from rhex_flip.control.flip_machine import Phase
 from rhex_flip.model.params import load_robot, load_surface
+from rhex_flip.sim.lockstep import FollowerPace
 from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.clock_utils import stamp_ns
@@ -104,6 +107,9 @@ class TrialSummary:
         return dict(self.__dict__)
 
 
+FOLLOWER_REFRESH = 0.05   # [s] of wall time: the newest truth stamp is sent to the simulator this often
+
+
 class _Client(Node):
     """Sends the goal, follows feedback, keeps the numbers the summary needs."""
 
@@ -138,6 +144,13 @@ class _Client(Node):
         self.create_subscription(FlipState, "rhex/flip_state", self.on_state, 100)
         self.t_answered = -math.inf  # stamp of the newest sample the optimizer has answered
         self.create_subscription(HipTorque, "rhex/hip_torque", self.on_torque, 100)
+        self.sim_lockstep = ""       # what rhex_sim last said it waits for (its diagnostics, 1 Hz)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
+        # The newest truth stamp reaches the simulator even when the samples after the last paced one were
+        # lost: a simulator held for its follower would wait for ever on a follower that waits for samples.
+        self.pace, self._newest = FollowerPace(), None
+        if not realtime:
+            self.create_timer(FOLLOWER_REFRESH, self.follow_newest, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def trial_time(self, ns: int) -> float:
         """[s] since the trial's first sample (lockstep: the sim time)."""
@@ -147,11 +160,22 @@ class _Client(Node):
 
     def on_truth(self, m: BodyState):
         ns = stamp_ns(m.header.stamp)
-        if len(self.truth) % 5 == 0:  # pace the lockstep simulator to what this process has recorded
-            self.follower.publish(m.header)
+        if ns not in self.truth:   # pace the lockstep simulator to what this process has recorded
+            self._newest = m.header
+            if self.pace.sample(ns) is not None:
+                self.follower.publish(m.header)
         self.t = self.trial_time(ns)
         self.truth[ns] = (m.pitch, m.position.z, bool(m.toe_contact[1]), bool(m.toe_stuck[0]), m.energy)
         self.peak_energy = max(self.peak_energy, m.energy)
+
+    def follow_newest(self):
+        if self.pace.refresh() is not None:
+            self.follower.publish(self._newest)
+
+    def on_diagnostics(self, m: DiagnosticArray):
+        for status in m.status:
+            if status.name.startswith("rhex_sim:"):
+                self.sim_lockstep = next((v.value for v in status.values if v.key == "lockstep"), self.sim_lockstep)
 
     def on_attitude(self, m: Attitude):
         self.attitude[stamp_ns(m.header.stamp)] = m.pitch
@@ -434,8 +458,9 @@ class _StallWatch:
             if opts.realtime:   # the simulator steps on the wall clock: no sample for this long is a dead graph
                 raise TrialError(f"no sample from rhex_sim for {limit:g} s of wall time after t = "
                                  f"{client.t:.3f} s (node logs: logs/ in the bag folder)")
+            says = f"; rhex_sim says: {client.sim_lockstep}" if client.sim_lockstep else ""
             raise TrialError(f"sim time stopped at t = {client.t:.3f} s for {limit:g} s of wall "
-                             f"time: waiting for {waited_on(client)} (node logs: logs/ in the bag folder)")
+                             f"time: waiting for {waited_on(client)}{says} (node logs: logs/ in the bag folder)")
 
 
 def waited_on(client) -> str:
