@@ -538,3 +538,38 @@ def test_an_autonomous_trial_sends_no_goal_and_the_optimizer_flips_the_robot_its
     # started by auto_right after its 2 s delay at rest (the robot settles, then the gate's 0.2 s of rest)
     assert first.header.stamp.sec + first.header.stamp.nanosec * 1e-9 >= 2.0
     assert any(s.autonomous and s.phase == s.FLIPPED for s in states)
+
+
+def test_ground_truth_figures_need_most_of_the_attempts_samples():
+    """A starved real-time client that saw the start of the flip and the robot lying upright afterwards must
+    not report the final pitch as the flip's maximum: below MIN_COVERAGE the figures are None, and it says so."""
+    from types import SimpleNamespace
+
+    from rhex_flip.trial import runner
+    robot, period = load_robot(), 0.002
+
+    def client(stamps_ms):
+        c = runner._Client.__new__(runner._Client)   # the figures need only its dictionaries
+        c.truth, c.states, c.models = {}, {}, {}
+        for ms in stamps_ms:
+            ns = int(ms * 1e6)
+            pitch = 3.14 if ms > 1600 else min(1.45, 1.45 * (ms - 1000) / 550) if ms > 1000 else 0.0
+            phase = FlipState.IDLE if ms <= 1000 else FlipState.FLIPPED if ms >= 1550 else FlipState.THRUST_II
+            c.truth[ns] = (pitch, 0.1, False, False, 10.0)
+            c.states[ns], c.models[ns] = (phase, 1), 0
+        return c
+    whole = client(range(0, 3000, 2))
+    figures = whole.measured(robot, period)
+    assert figures["truth_coverage"] == 1.0 and figures["max_pitch"] == pytest.approx(1.45)
+    starved = client(list(range(0, 1100, 2)) + list(range(1800, 3000, 20)))   # lost the flip, then 1 in 10
+    figures = starved.measured(robot, period)
+    assert figures == {"truth_coverage": pytest.approx((50 + 60) / 1000, abs=0.01)}
+    summary = runner.TrialSummary("linoleum", "model_based", 1)
+    starved.peak_energy, starved.friction, starved.t = 10.0, None, 3.0
+    starved.attitude = {}
+    verdict = runner._Finished(SimpleNamespace(success=True, thrusts=1, max_pitch=1.43, message="flipped",
+                                               duration=0.55))
+    starved.upright = lambda: True
+    runner._fill_summary(summary, starved, verdict, TrialOptions(), SimpleNamespace(record=lambda: None))
+    assert summary.max_pitch == 1.43 and summary.peak_energy is None and summary.tail_lift_max is None
+    assert "ground truth of 11 % of the attempt's samples" in summary.message

@@ -100,6 +100,8 @@ class TrialSummary:
     sim_time: float = 0.0
     wall_time: float = 0.0
     kill: dict | None = None             # node, phase, t_kill, t_restart (sim time), when TrialOptions.kill
+    truth_coverage: float | None = None  # share of the attempt's samples behind the (truth) figures: in lockstep
+    #   1; in real time a starved client misses some, and below MIN_COVERAGE the figures are None
     mu_t_estimate: float | None = None   # the online toe friction fit at the end (thrust_optimizer estimate_friction)
     mu_t_sigma: float | None = None      # its 1-sigma
 
@@ -107,6 +109,7 @@ class TrialSummary:
         return dict(self.__dict__)
 
 
+MIN_COVERAGE = 0.9        # share of an attempt's samples the client must have seen for its ground-truth figures
 FOLLOWER_REFRESH = 0.05   # [s] of wall time: the newest truth stamp is sent to the simulator this often
 
 
@@ -237,18 +240,29 @@ class _Client(Node):
             return None
         return max(abs(math.remainder(self.truth[k][0] - self.attitude[k], 2 * math.pi)) for k in common)
 
-    def measured(self, robot) -> dict:
+    def measured(self, robot, period: float) -> dict:
         """The summary's ground-truth figures (rhex_flip.trial.metrics) over the samples whose truth, flip
-        state and torque answer all arrived; {} without ground truth."""
+        state and torque answer all arrived; {} without ground truth. truth_coverage: the share of the
+        attempt's periods (its first sample out of IDLE to the last sample seen) among them; below
+        MIN_COVERAGE the figures are None: a real-time client that missed most of a flip (a starved process)
+        would report the pitch after the landing as the flip's maximum."""
         stamps = sorted(self.truth.keys() & self.states.keys() & self.models.keys())
         if not stamps:
             return {}
+        active = [k for k in stamps if self.states[k][0] != FlipState.IDLE]
+        if active:
+            span = (active[-1] - active[0]) * 1e-9
+            coverage = min(1.0, len(active) / (round(span / period) + 1))
+            if coverage < MIN_COVERAGE:
+                return dict(truth_coverage=coverage)
+        else:
+            coverage = None
         pitch, z, middle, stuck, energy = (np.array(c) for c in zip(*(self.truth[k] for k in stamps)))
         phase, thrusts = (np.array(c) for c in zip(*(self.states[k] for k in stamps)))
         model = np.array([self.models[k] for k in stamps])
         t = np.array(stamps) * 1e-9
         per = metrics.thrust_summaries(phase, thrusts, pitch, energy)
-        return dict(max_pitch=metrics.max_pitch_until_flip(phase, pitch),
+        return dict(truth_coverage=coverage, max_pitch=metrics.max_pitch_until_flip(phase, pitch),
                     tail_lift_max=metrics.tail_lift_max(robot, phase, pitch, z),
                     stick_delay=metrics.stick_delay(t, phase, thrusts, middle, stuck, model == metrics.STUCK_MODEL),
                     thrust_apex=[p["apex"] for p in per], thrust_peak_energy=[p["peak_energy"] for p in per])
@@ -363,11 +377,16 @@ def _fill_summary(summary: TrialSummary, client: _Client, verdict: _Finished, op
         summary.flip_time = float(result.duration) if result.success else None
     else:
         summary.message = verdict.why
-    plant, _ = load_sim_params(opts.sim_params_file).plant(load_robot(), load_surface(opts.surface))
-    for key, value in client.measured(plant).items():
+    sim_params = load_sim_params(opts.sim_params_file)
+    plant, _ = sim_params.plant(load_robot(), load_surface(opts.surface))
+    for key, value in client.measured(plant, sim_params.control_period).items():
         if value is not None or key != "max_pitch":
             setattr(summary, key, value)
-    summary.peak_energy = client.peak_energy if math.isfinite(client.peak_energy) else None
+    complete = summary.truth_coverage is None or summary.truth_coverage >= MIN_COVERAGE
+    summary.peak_energy = client.peak_energy if math.isfinite(client.peak_energy) and complete else None
+    if not complete:
+        summary.message += (f" (ground truth of {100 * summary.truth_coverage:.0f} % of the attempt's samples "
+                            "reached this process: no figures from it)")
     summary.max_pitch_error = client.pitch_error()
     summary.sim_time = max(client.t, 0.0)
     summary.kill = killer.record()
