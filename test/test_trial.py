@@ -25,7 +25,7 @@ from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import load_robot
 from rhex_flip.trial.bag_io import load_trial
 from rhex_flip.trial.processes import TrialError, executable
-from rhex_flip.trial.runner import TrialOptions, run_trial
+from rhex_flip.trial.runner import MIN_COVERAGE, TrialOptions, run_trial
 from rhex_flip_msgs.msg import FlipState
 from ros_helpers import RosContext
 
@@ -510,7 +510,10 @@ def test_a_real_time_trial_of_the_robots_set_up_flips_and_records_on_the_wall_cl
         if _kept_real_time(Path(summary["bag"])):
             assert published >= 0.5   # idle here 70-100 % (late ticks mostly as the graph stops)
             assert summary["success"] and summary["thrusts"] == 1, summary["message"]
-            assert summary["tail_lift_max"] < 0.01
+            if summary["truth_coverage"] >= MIN_COVERAGE:   # else the starved client has no figure to judge
+                assert summary["tail_lift_max"] < 0.01
+            else:
+                assert summary["tail_lift_max"] is None and "ground truth of" in summary["message"]
 
 
 def test_a_real_time_trial_in_one_process_runs_and_records_on_the_wall_clock(tmp_path):
