@@ -104,7 +104,8 @@ def test_realtime_keeps_the_physics_on_the_wall_clock_and_counts_what_it_skips()
 
 
 def test_watchdog_zeroes_a_duty_older_than_20_ms():
-    """Realtime: one burst of duty commands, then silence: the torque stops within 20 ms + a period."""
+    """Realtime: one burst of duty commands, then silence: the torque stops within 20 ms + a period of the last
+    command's arrival (the drivers' clock: on a loaded machine a command can arrive well after it was sent)."""
     state = {"n": 0}
 
     def answer(m):
@@ -133,18 +134,33 @@ def test_watchdog_zeroes_a_duty_older_than_20_ms():
         ex.add_node(node)
         assert spin_until(ex, lambda: state["n"] > 400, timeout=10)
         trips = sim.latch.watchdog_trips
+        # the last command's arrival on the drivers' steady clock, on the system clock the stamps use
+        last_rx = sim.latch.last_received + (time.time() - time.monotonic())
         sim.destroy_node()
         node.destroy_node()
     t = np.array([e[0] for e in efforts])
     tau = np.array([e[1] for e in efforts])
     driven = t[tau > 1.0]
     assert driven.size > 10
-    last_cmd = state["last_sent"]  # the last duty, sent in answer to the 150th sample (late, on a loaded machine)
-    after = tau[t > last_cmd + 0.020 + 0.004]
+    assert last_rx >= state["last_sent"] - 1e-3   # the last duty, sent in answer to the 150th sample, arrived
+    after = tau[t > last_rx + 0.020 + 0.004]
     # only the zero-duty (braking) torque acts: what is left is the braking model evaluated at the encoder
     # velocity, which lags the decelerating legs (up to ~0.12 N m seen), against ~2 N m while driven
     assert after.size > 50 and after.max() < 0.25, after.max()
     assert trips >= 1
+
+
+def test_a_command_times_out_on_the_drivers_clock_when_the_world_waits():
+    """Real time: when the physics falls behind past max_catch_up the world waits (its time base moves on, so
+    now_s() steps back); the watchdog still times the last command on the steady clock of its arrival."""
+    with RosContext() as ctx:
+        sim = RhexSimNode(context=ctx, parameter_overrides=[Parameter("clock_mode", value="realtime")])
+        sim.on_duty(MotorDuty(duty=[0.5] * 6))
+        assert sim.latch.for_next_step(sim.driver_s()).any()
+        sim._t0_ns += 100_000_000   # 0.1 s of lost periods
+        time.sleep(0.03)
+        assert not sim.latch.for_next_step(sim.driver_s()).any()   # 30 ms after it came: zero
+        sim.destroy_node()
 
 
 def test_bad_duty_is_rejected_per_motor_and_counted():

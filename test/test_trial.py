@@ -187,7 +187,7 @@ def test_samples_that_stop_after_the_result_end_the_linger_within_the_stall_time
     from types import SimpleNamespace
 
     from rhex_flip.trial.runner import _linger
-    client = SimpleNamespace(t=1.0, t_answered=0.998, t_final=None)
+    client = SimpleNamespace(t=1.0, t_first=0.0, t_answered=0.998, t_final=None)
     executor = SimpleNamespace(spin_once=lambda timeout_sec: time.sleep(timeout_sec))
     killer = SimpleNamespace(poll=lambda _client: None)
     opts = TrialOptions(realtime=True, stall_timeout=0.3, after_flip=1.0)
@@ -204,7 +204,7 @@ def test_the_linger_ends_after_flip_past_the_final_state_whenever_the_result_arr
     from types import SimpleNamespace
 
     from rhex_flip.trial.runner import _linger
-    client = SimpleNamespace(t=t_result, t_answered=t_result, t_final=None)
+    client = SimpleNamespace(t=t_result, t_first=0.0, t_answered=t_result, t_final=None)
 
     def spin_once(timeout_sec):   # one 2 ms sample a spin; the final state (stamped 0.550) heard at 0.580
         client.t = client.t_answered = round(client.t + 0.002, 6)
@@ -344,20 +344,22 @@ def test_a_start_service_that_never_answers_ends_the_trial_with_its_name():
 
 
 def test_a_graph_that_has_not_answered_yet_gets_the_startup_allowance_not_the_stall_timeout(monkeypatch):
-    """Before the controller's first answer sim time may stand (lockstep offers the first sample again until
-    the graph has matched): the limit is STARTUP_STALL; once it has answered, stall_timeout."""
+    """Before sim time first advances it may stand (lockstep offers the first sample again until the graph
+    has matched): the limit is STARTUP_STALL, also once the optimizer has answered (under load the duty mapper
+    had not matched its torque topic yet); once the simulator has stepped on an answer, stall_timeout."""
     from types import SimpleNamespace
 
     from rhex_flip.trial import runner
     monkeypatch.setattr(runner, "STARTUP_STALL", 0.6)
-    client = SimpleNamespace(t=0.0, t_answered=-math.inf, attitude={}, t0_ns=0, sim_lockstep="")
+    client = SimpleNamespace(t=0.0, t_first=0.0, t_answered=0.0, attitude={0: 0.0}, t0_ns=0, sim_lockstep="")
     watch = runner._StallWatch(client, TrialOptions(stall_timeout=0.2))
     time.sleep(0.35)
     watch.check()   # past stall_timeout, within the allowance: no error
     time.sleep(0.35)
-    with pytest.raises(TrialError, match="for 0.6 s"):
+    with pytest.raises(TrialError, match="for 0.6 s .*waiting for duty_mapper or rhex_sim"):
         watch.check()
-    client.t_answered = 0.0
+    client.t = client.t_answered = 0.002
+    client.attitude[2_000_000] = 0.0
     client.sim_lockstep = "held at t = 0.000 s: the follower has reached t = -0.200 s, more than 0.1 s behind"
     watch = runner._StallWatch(client, TrialOptions(stall_timeout=0.2))
     time.sleep(0.3)

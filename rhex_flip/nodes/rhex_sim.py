@@ -157,6 +157,12 @@ class RhexSimNode(Node):
             return self.sim.time
         return (self.get_clock().now().nanoseconds - self._t0_ns) * 1e-9
 
+    def driver_s(self) -> float:
+        """The motor drivers' clock, which the watchdog times commands on: sim time in lockstep; in real time the
+        steady wall clock, not now_s(), which steps back when the world waits (lost periods) and would keep a
+        stale command alive that much longer."""
+        return self.sim.time if self.mode == "lockstep" else self.wall_s()
+
     # -- duty in -----------------------------------------------------------------
     def on_duty(self, msg: MotorDuty):
         duty = np.asarray(msg.duty, dtype=float)
@@ -164,7 +170,7 @@ class RhexSimNode(Node):
         if bad.any():
             self.diag.error(f"duty {list(np.round(duty, 3))} has NaN, Inf or |d| > 1: those motors get zero torque",
                             "rejected_duty")
-        self.latch.receive(duty, self.now_s())
+        self.latch.receive(duty, self.driver_s())
         if self.mode == "lockstep" and self.lock.answer(stamp_ns(msg.header.stamp)):
             self.advance()
 
@@ -222,7 +228,7 @@ class RhexSimNode(Node):
         while True:
             if self.mode == "lockstep" and self.lock.before_step(self.sim.time) is not Action.STEP:
                 return   # paused until rhex_sim/start, or held until the follower catches up
-            duty = self.latch.for_next_step(self.now_s())
+            duty = self.latch.for_next_step(self.driver_s())
             self.sim.step(duty)
             self.diag.counters["watchdog_trips"] = self.latch.watchdog_trips
             self.diag.counters["rejected_motor_commands"] = self.sim.rejections.total

@@ -19,10 +19,12 @@ class DutyLatch:
         self._queue: list[tuple[np.ndarray, float]] = []
         self._active: tuple[np.ndarray, float] | None = None
         self.watchdog_trips = 0
+        self.last_received: float | None = None   # [s] when the newest command arrived
 
     def receive(self, duty, t: float) -> None:
         """A duty command (6,) arrived at time t [s]."""
         self._queue.append((np.asarray(duty, dtype=float), t))
+        self.last_received = t
 
     def for_next_step(self, t: float) -> np.ndarray:
         """The duty to hold during the step that starts at t."""

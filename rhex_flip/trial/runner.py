@@ -142,6 +142,7 @@ class _Client(Node):
         self.friction: tuple[float, float] | None = None   # the last FlipState's (mu_t_estimate, mu_t_sigma)
         self.peak_energy = -math.inf
         self.t = -math.inf
+        self.t_first: float | None = None   # [s] the first sample's time (sim time has advanced once t > t_first)
         self.create_subscription(BodyState, "rhex/ground_truth", self.on_truth, 100)
         self.create_subscription(Attitude, "rhex/attitude", self.on_attitude, 100)
         self.create_subscription(FlipState, "rhex/flip_state", self.on_state, 100)
@@ -168,6 +169,8 @@ class _Client(Node):
             if self.pace.sample(ns) is not None:
                 self.follower.publish(m.header)
         self.t = self.trial_time(ns)
+        if self.t_first is None:
+            self.t_first = self.t
         self.truth[ns] = (m.pitch, m.position.z, bool(m.toe_contact[1]), bool(m.toe_stuck[0]), m.energy)
         self.peak_energy = max(self.peak_energy, m.energy)
 
@@ -459,10 +462,11 @@ STARTUP_STALL = 60.0   # [s] of wall time: the stall limit until the controller 
 
 
 class _StallWatch:
-    """Ends the trial (TrialError) once sim time has not advanced for stall_timeout of wall time; before the
-    controller's first answer for STARTUP_STALL at least: a graph whose subscriptions are still matching is
-    coming up, not stalled (a five-process graph on a loaded machine answered its first sample after more
-    than 10 s; the simulator offers it again meanwhile)."""
+    """Ends the trial (TrialError) once sim time has not advanced for stall_timeout of wall time; before it
+    first advanced for STARTUP_STALL at least: a graph whose subscriptions are still matching is coming up,
+    not stalled (a five-process graph on a loaded machine answered its first sample after more than 10 s;
+    the simulator offers it again meanwhile). Not the optimizer's first answer: under load the duty mapper
+    had not matched its torque topic when that came, and the trial ended 3 s later at t = 0."""
 
     def __init__(self, client: _Client, opts: TrialOptions):
         self.client, self.opts = client, opts
@@ -470,7 +474,8 @@ class _StallWatch:
 
     def check(self):
         client, opts = self.client, self.opts
-        limit = opts.stall_timeout if math.isfinite(client.t_answered) else max(opts.stall_timeout, STARTUP_STALL)
+        live = client.t_first is not None and client.t > client.t_first   # a sample was answered and stepped on
+        limit = opts.stall_timeout if live else max(opts.stall_timeout, STARTUP_STALL)
         if client.t != self.t_seen:
             self.t_seen, self.wall_seen = client.t, time.monotonic()
         elif time.monotonic() - self.wall_seen > limit:
