@@ -132,7 +132,7 @@ def test_watchdog_zeroes_a_duty_older_than_20_ms():
         ex = make_executor(ctx)
         ex.add_node(sim)
         ex.add_node(node)
-        assert spin_until(ex, lambda: state["n"] > 400, timeout=10)
+        assert spin_until(ex, lambda: state["n"] > 400, timeout=60)   # ~1 s idle; a loaded machine took > 10 s
         trips = sim.latch.watchdog_trips
         # the last command's arrival on the drivers' steady clock, on the system clock the stamps use
         last_rx = sim.latch.last_received + (time.time() - time.monotonic())
