@@ -18,11 +18,10 @@ import sys
 import numpy as np
 
 from rhex_flip.closed_loop import run_flip
-from rhex_flip.control.flip_types import Phase
+from rhex_flip.control.flip_types import THRUST_PHASES, Phase
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.sim_params import load_sim_params
-
-THRUST_PHASES = (Phase.THRUST_I, Phase.THRUST_II, Phase.ASCENT, Phase.APEX, Phase.FALLBACK)
+from rhex_flip.trial import metrics
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,15 +47,12 @@ def thrust_energies(log) -> list[ThrustEnergy]:
     phase, thrusts, pitch, rate, energy = a("phase"), a("thrusts"), a("pitch"), a("pitch_rate"), a("energy")
     middle = a("pair_contact")[:, 1]
     out = []
-    for n in range(1, int(thrusts.max(initial=0)) + 1):
+    for per in metrics.thrust_summaries(phase, thrusts, pitch, energy):   # apex and peak energy per thrust
+        n = per["thrust"]
         idx = np.flatnonzero((thrusts == n) & np.isin(phase, [int(p) for p in THRUST_PHASES]))
-        if idx.size == 0:
-            continue
         off = [k for k in idx if k > 0 and middle[k - 1] and not middle[k]]
-        k = off[-1] if off else None
-        pick = (lambda v: float(v[k])) if k is not None else (lambda v: float("nan"))
-        out.append(ThrustEnergy(n, pick(energy), pick(rate), pick(pitch), float(pitch[idx].max()),
-                                float(energy[idx].max())))
+        at = (lambda v: float(v[off[-1]])) if off else (lambda v: float("nan"))
+        out.append(ThrustEnergy(n, at(energy), at(rate), at(pitch), per["apex"], per["peak_energy"]))
     return out
 
 

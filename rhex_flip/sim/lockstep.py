@@ -139,19 +139,19 @@ class FollowerPace:
     def __init__(self, every: int = 5):
         self.every = every
         self.received = 0
-        self.newest = None      # the newest sample's stamp [ns]
+        self.newest = None      # (stamp [ns], what to report: e.g. its header) of the newest sample
         self.reported = None    # the last reported stamp [ns]
 
-    def sample(self, stamp_ns: int) -> int | None:
-        """A sample arrived: the stamp to report now, or None."""
+    def sample(self, stamp_ns: int, report=None):
+        """A sample arrived (report: what to send for it; default its stamp): that to send now, or None."""
         self.received += 1
-        self.newest = stamp_ns
+        self.newest = (stamp_ns, stamp_ns if report is None else report)
         return self._report() if self.received % self.every == 0 else None
 
-    def refresh(self) -> int | None:
-        """The newest stamp if it has not been reported, else None."""
-        return self._report() if self.newest is not None and self.newest != self.reported else None
+    def refresh(self):
+        """What to send for the newest sample if it has not been reported, else None."""
+        return self._report() if self.newest is not None and self.newest[0] != self.reported else None
 
-    def _report(self) -> int:
-        self.reported = self.newest
-        return self.newest
+    def _report(self):
+        self.reported = self.newest[0]
+        return self.newest[1]

@@ -152,7 +152,7 @@ class _Client(Node):
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
         # The newest truth stamp reaches the simulator even when the samples after the last paced one were
         # lost: a simulator held for its follower would wait for ever on a follower that waits for samples.
-        self.pace, self._newest = FollowerPace(), None
+        self.pace = FollowerPace()
         if not realtime:
             self.create_timer(FOLLOWER_REFRESH, self.follow_newest, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -164,10 +164,8 @@ class _Client(Node):
 
     def on_truth(self, m: BodyState):
         ns = stamp_ns(m.header.stamp)
-        if ns not in self.truth:   # pace the lockstep simulator to what this process has recorded
-            self._newest = m.header
-            if self.pace.sample(ns) is not None:
-                self.follower.publish(m.header)
+        if ns not in self.truth and self.pace.sample(ns, m.header) is not None:
+            self.follower.publish(m.header)   # pace the lockstep simulator to what this process has recorded
         self.t = self.trial_time(ns)
         if self.t_first is None:
             self.t_first = self.t
@@ -175,8 +173,9 @@ class _Client(Node):
         self.peak_energy = max(self.peak_energy, m.energy)
 
     def follow_newest(self):
-        if self.pace.refresh() is not None:
-            self.follower.publish(self._newest)
+        header = self.pace.refresh()
+        if header is not None:
+            self.follower.publish(header)
 
     def on_diagnostics(self, m: DiagnosticArray):
         for status in m.status:
