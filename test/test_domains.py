@@ -37,6 +37,27 @@ def test_a_domain_held_elsewhere_is_skipped_and_free_again_once_its_holder_exits
     after.communicate("")
 
 
+def test_the_lock_folder_is_opened_to_every_user_only_by_the_run_that_makes_it(monkeypatch, tmp_path):
+    """Two users' first runs racing: the one that finds the folder made (by the other, whose folder it may
+    not chmod) still claims a domain; the one that makes it opens it to all, like /tmp."""
+    def not_ours(path, mode):
+        raise PermissionError(f"chmod {path}: Operation not permitted")
+
+    class MadeByAnotherJustAfterWeLooked(type(tmp_path)):
+        def is_dir(self):
+            return False
+    monkeypatch.setattr(domains, "LOCK_DIR", MadeByAnotherJustAfterWeLooked(tmp_path / "made_by_another_user"))
+    domains.LOCK_DIR.mkdir(mode=0o700)
+    monkeypatch.setattr(domains.os, "chmod", not_ours)
+    theirs = domains.claim(150, range(150, 160))
+    domains.release(theirs)
+    monkeypatch.undo()
+    monkeypatch.setattr(domains, "LOCK_DIR", tmp_path / "ours")
+    mine = domains.claim(150, range(150, 160))
+    domains.release(mine)
+    assert (theirs, mine) == (150, 150) and domains.LOCK_DIR.stat().st_mode & 0o7777 == 0o1777
+
+
 def test_a_sweep_worker_takes_the_next_free_domain_and_says_which(monkeypatch):
     from rhex_flip.trial import sweep
     monkeypatch.setenv("ROS_DOMAIN_ID", "0")

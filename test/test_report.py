@@ -94,6 +94,31 @@ def test_report_of_a_simulated_flip_writes_figures_and_the_summary(tmp_path):
     assert topics["/rhex/flip_state"]["rate_hz"] == pytest.approx(50.0)
 
 
+def test_ground_truth_figures_need_most_of_the_attempts_periods(tmp_path, capsys):
+    """A bag whose recorder kept the truth of 1 period in 10 during the attempt (a starved real-time recorder)
+    reports no tail lift and no true max pitch from it, and says why; losing 5 % keeps the figures."""
+    def thinned(keep):
+        """The synthetic trial with the attempt's n-th ground-truth message kept only where keep(n)."""
+        kept, n = [], 0
+        for topic, msg, t in synthetic_trial():
+            if topic == "/rhex/ground_truth" and 0.1 <= t <= 2.1:
+                n += 1
+                if not keep(n):
+                    continue
+            kept.append((topic, msg, t))
+        return kept
+    bag = write_bag(tmp_path / "starved", thinned(lambda n: n % 10 == 0))
+    assert main([str(bag)]) == 0
+    summary = json.loads((bag / "summary.json").read_text())
+    assert summary["truth_coverage"] == pytest.approx(0.1, abs=0.002)
+    assert summary["tail_lift_max"] is None and summary["max_pitch_ground_truth"] is None
+    assert summary["success"] is True and summary["max_pitch"] == pytest.approx(1.9, abs=1e-3)   # the estimate's
+    assert "10 % of the attempt's 2 ms periods" in summary["notes"][0] and "10 %" in capsys.readouterr().err
+    summary = write_report(write_bag(tmp_path / "five_percent_lost", thinned(lambda n: n % 20 != 0)), tmp_path / "out")
+    assert summary["truth_coverage"] == pytest.approx(0.95, abs=0.002) and summary["notes"] == []
+    assert summary["tail_lift_max"] == pytest.approx(LIFT, abs=1e-6)
+
+
 def test_tail_lift_outside_thrust_phases_is_not_a_lift(tmp_path):
     bag = write_bag(tmp_path / "sim_trial", synthetic_trial(lift=(1.2, 1.3)))  # during DESCENT
     assert write_report(bag)["tail_lift_max"] == pytest.approx(0.0, abs=1e-6)

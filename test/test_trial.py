@@ -24,8 +24,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import load_robot
 from rhex_flip.trial.bag_io import load_trial
+from rhex_flip.trial.metrics import MIN_COVERAGE
 from rhex_flip.trial.processes import TrialError, executable
-from rhex_flip.trial.runner import MIN_COVERAGE, TrialOptions, run_trial
+from rhex_flip.trial.runner import TrialOptions, run_trial
 from rhex_flip_msgs.msg import FlipState
 from ros_helpers import RosContext
 

@@ -25,8 +25,11 @@ def claim(preferred: int, domains: range = DOMAINS) -> int:
     (wrapping); held until this process exits or release() is called. RuntimeError when none is free."""
     if preferred in _held:
         return preferred
-    if not LOCK_DIR.is_dir():
-        LOCK_DIR.mkdir(exist_ok=True)
+    try:
+        LOCK_DIR.mkdir()
+    except FileExistsError:
+        pass                         # made by an earlier run, perhaps another user's: not ours to chmod
+    else:
         os.chmod(LOCK_DIR, 0o1777)   # like /tmp: every user's runs claim domains from the same files
     n = len(domains)
     start = (preferred - domains.start) % n

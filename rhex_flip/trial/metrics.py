@@ -21,6 +21,26 @@ STUCK_MODEL = MODEL_CODE[Contact.STUCK_REAR]   # HipTorque.contact_model of the 
 TAIL_DOWN = 0.010             # [m] a tail corner up no more than this during the thrusts counts as down (the
 #   bound the results hold the paper's "the tail remains in contact" to: a tenth of the body height 2h)
 STICK_RUN = 3                 # [samples] a true stick must last this long (the sim's stuck flag flickers)
+MIN_COVERAGE = 0.9            # share of an attempt's periods the ground truth must cover for figures from it: a
+#   starved real-time recorder or client that missed most of a flip would report the pitch after the landing as
+#   its maximum, and a tail lift over the samples it happened to keep
+
+
+def coverage(t, period: float, start: float | None = None, end: float | None = None) -> float | None:
+    """Share of the periods of [start, end] (default: the first and the last of the times t [s]) that have a
+    sample in t; None without a sample or a span."""
+    t = np.asarray(t, dtype=float)
+    start = float(t.min()) if start is None and t.size else start
+    end = float(t.max()) if end is None and t.size else end
+    if start is None or end is None or end < start:
+        return None
+    inside = np.count_nonzero((t >= start) & (t <= end))
+    return min(1.0, inside / (round((end - start) / period) + 1))
+
+
+def covered(share: float | None) -> bool:
+    """Figures from samples of this coverage may be reported (None: nothing measured it, e.g. no attempt)."""
+    return share is None or share >= MIN_COVERAGE
 
 
 def tail_height(robot: RobotParams, pitch, com_z) -> np.ndarray:

@@ -14,7 +14,10 @@ flip in the sagittal plane as the robot measured it (trial/animation.py); with
 
 summary.json: success (FLIPPED reached), thrusts, max pitch, flip time, whether
 the tail lifted during a thrust (ground truth only, else null), the phases,
-and every topic's message count and rate. A bag whose recorder was killed is
+and every topic's message count and rate. The ground-truth figures need the
+bag to hold the truth of most of the attempt's periods (metrics.MIN_COVERAGE;
+a starved real-time recorder keeps fewer): otherwise they are null and
+summary["notes"] says why. A bag whose recorder was killed is
 first rebuilt beside it, in BAG_recovered (bag_io.recover_bag).
 """
 from __future__ import annotations
@@ -35,6 +38,7 @@ from rhex_flip_msgs.msg import FlipState  # noqa: E402
 
 from rhex_flip.model.motor import pair_torque_limits  # noqa: E402
 from rhex_flip.model.params import ParameterError, RobotParams, load_robot  # noqa: E402
+from rhex_flip.sim.sim_params import load_sim_params  # noqa: E402
 from rhex_flip.trial import animation, metrics, render3d  # noqa: E402
 from rhex_flip.trial.bag_io import HIPS, PAIRS, Trial, hip_order, is_cut_short, load_trial, recover_bag  # noqa: E402
 from rhex_flip.trial.phases import PHASE_NAMES, THRUST_COLORS, flip_start, phase_runs, shade_thrusts  # noqa: E402
@@ -62,14 +66,27 @@ def _max(series, field, until: float | None = None) -> float | None:
     return None if values.size == 0 or np.all(np.isnan(values)) else float(np.nanmax(values))
 
 
-def summarize(trial: Trial, robot: RobotParams | None = None) -> dict:
+def truth_coverage(trial: Trial, runs, period: float) -> float | None:
+    """Share of the attempt's periods (its first phase after IDLE to FLIPPED or ABORTED, else to its last
+    phase) whose ground truth the bag holds; None without an attempt or ground truth."""
+    truth, t0 = trial.get("rhex/ground_truth"), flip_start(runs)
+    if truth is None or t0 is None:
+        return None
+    done = [s for s, _, p in runs if s >= t0 and p in (FlipState.FLIPPED, FlipState.ABORTED)]
+    end = done[0] if done else runs[-1][1]
+    return metrics.coverage(truth["t"], period, t0, end)
+
+
+def summarize(trial: Trial, robot: RobotParams | None = None, period: float | None = None) -> dict:
     """The trial's outcome and its topics' counts and rates (times in s from the flip's start).
 
     max_pitch is taken up to FLIPPED (the whole attempt when it never came), as
     flip_trial reports it: the roll onto the belly afterwards is the landing.
-    robot: the constants for the tail corner's geometry (default config/robot.yaml).
+    robot: the constants for the tail corner's geometry (default config/robot.yaml);
+    period: the control period [s] the ground truth's coverage counts in (default config/sim.yaml's).
     """
     robot = robot or load_robot()
+    period = period or load_sim_params().control_period
     runs = phase_runs(trial)
     flip = trial.get("rhex/flip_state")
     t0 = flip_start(runs)
@@ -79,14 +96,21 @@ def summarize(trial: Trial, robot: RobotParams | None = None) -> dict:
     max_pitch = _max(trial.get("rhex/attitude"), "pitch", until)
     if max_pitch is None:
         max_pitch = _max(flip, "max_pitch", until)
+    share = truth_coverage(trial, runs, period)
+    truth_figures = metrics.covered(share)
+    notes = [] if truth_figures else [
+        f"the bag holds the ground truth of {100 * share:.0f} % of the attempt's {period * 1e3:g} ms periods "
+        f"(at least {100 * metrics.MIN_COVERAGE:.0f} % needed): no figures from it"]
     return {
         "bag": str(trial.path),
         "success": None if flip is None else bool(flipped),
         "thrusts": None if flip is None else int(np.max(flip["thrust_count"])),
         "max_pitch": max_pitch,
-        "max_pitch_ground_truth": _max(trial.get("rhex/ground_truth"), "pitch", until),
+        "max_pitch_ground_truth": _max(trial.get("rhex/ground_truth"), "pitch", until) if truth_figures else None,
         "flip_time": flipped[0] - t0 if flipped and t0 is not None else None,
-        "tail_lift_max": tail_lift_max(trial, runs, robot),
+        "tail_lift_max": tail_lift_max(trial, runs, robot) if truth_figures else None,
+        "truth_coverage": share,
+        "notes": notes,
         "final_phase": PHASE_NAMES.get(runs[-1][2]) if runs else None,
         "controller": str(flip["controller"][-1]) if flip is not None else None,
         "flip_start_in_bag": t0,
@@ -281,6 +305,8 @@ def main(argv=None) -> int:
     s = write_report(args.bag, args.out, args.namespace, animate=args.animation, slow=args.slow, render=args.render)
     print(f"success={s['success']} thrusts={s['thrusts']} max_pitch={s['max_pitch']} "
           f"flip_time={s['flip_time']} tail_lift_max={s['tail_lift_max']} -> {Path(s['figures'][0]).parent}")
+    for note in s["notes"]:
+        print(f"[flip_report] {note}", file=sys.stderr)
     for key in ("animation", "render"):
         made = s.get(key, {})
         if "gif" in made:

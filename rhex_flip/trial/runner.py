@@ -101,7 +101,7 @@ class TrialSummary:
     wall_time: float = 0.0
     kill: dict | None = None             # node, phase, t_kill, t_restart (sim time), when TrialOptions.kill
     truth_coverage: float | None = None  # share of the attempt's samples behind the (truth) figures: in lockstep
-    #   1; in real time a starved client misses some, and below MIN_COVERAGE the figures are None
+    #   1; in real time a starved client misses some, and below metrics.MIN_COVERAGE the figures are None
     mu_t_estimate: float | None = None   # the online toe friction fit at the end (thrust_optimizer estimate_friction)
     mu_t_sigma: float | None = None      # its 1-sigma
 
@@ -109,7 +109,6 @@ class TrialSummary:
         return dict(self.__dict__)
 
 
-MIN_COVERAGE = 0.9        # share of an attempt's samples the client must have seen for its ground-truth figures
 FOLLOWER_REFRESH = 0.05   # [s] of wall time: the newest truth stamp is sent to the simulator this often
 
 
@@ -246,19 +245,13 @@ class _Client(Node):
         """The summary's ground-truth figures (rhex_flip.trial.metrics) over the samples whose truth, flip
         state and torque answer all arrived; {} without ground truth. truth_coverage: the share of the
         attempt's periods (its first sample out of IDLE to the last sample seen) among them; below
-        MIN_COVERAGE the figures are None: a real-time client that missed most of a flip (a starved process)
-        would report the pitch after the landing as the flip's maximum."""
+        metrics.MIN_COVERAGE the figures are None."""
         stamps = sorted(self.truth.keys() & self.states.keys() & self.models.keys())
         if not stamps:
             return {}
-        active = [k for k in stamps if self.states[k][0] != FlipState.IDLE]
-        if active:
-            span = (active[-1] - active[0]) * 1e-9
-            coverage = min(1.0, len(active) / (round(span / period) + 1))
-            if coverage < MIN_COVERAGE:
-                return dict(truth_coverage=coverage)
-        else:
-            coverage = None
+        coverage = metrics.coverage([k * 1e-9 for k in stamps if self.states[k][0] != FlipState.IDLE], period)
+        if not metrics.covered(coverage):
+            return dict(truth_coverage=coverage)
         pitch, z, middle, stuck, energy = (np.array(c) for c in zip(*(self.truth[k] for k in stamps)))
         phase, thrusts = (np.array(c) for c in zip(*(self.states[k] for k in stamps)))
         model = np.array([self.models[k] for k in stamps])
@@ -384,7 +377,7 @@ def _fill_summary(summary: TrialSummary, client: _Client, verdict: _Finished, op
     for key, value in client.measured(plant, sim_params.control_period).items():
         if value is not None or key != "max_pitch":
             setattr(summary, key, value)
-    complete = summary.truth_coverage is None or summary.truth_coverage >= MIN_COVERAGE
+    complete = metrics.covered(summary.truth_coverage)
     summary.peak_energy = client.peak_energy if math.isfinite(client.peak_energy) and complete else None
     if not complete:
         summary.message += (f" (ground truth of {100 * summary.truth_coverage:.0f} % of the attempt's samples "
