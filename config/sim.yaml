@@ -78,25 +78,6 @@
       # Coulomb stopping distance).
       toe_friction_timeconst: 0.002
       body_friction_timeconst: 0.02
-      # --- Legs ------------------------------------------------------------
-      # Damping ratio of a leg's radial spring, referred to the paper's
-      # front-leg impact: the robot pivoting on its tail corner lands on the
-      # two vertical front legs (Sec. IV-E, Pose I). The paper measures the
-      # restitution of that impact as k_r ~ 0.67 (Sec. VI-E, eq. 16) and
-      # says it is "primarily a function of the material properties of the
-      # front legs". For a linear spring-damper impact the restitution is
-      # exp(-pi zeta / sqrt(1 - zeta^2)), so zeta = -ln(0.67) /
-      # sqrt(pi^2 + ln^2 0.67) = 0.127. The damping coefficient follows in
-      # rhex_flip.sim.physical.leg_damping from the effective mass of that
-      # impact (~1.8 kg per leg, ~15 N s/m); it is a leg constant after that
-      # and the same on every leg and surface. The full simulated collision
-      # (test/test_sim_impact.py: passive, hips held, tail free to slide)
-      # restitutes less than the ideal spring-mass, more so when slow: gravity
-      # preloads the legs through the ~0.1 s compliant contact and the tail
-      # slides 1-4 cm. Measured k_r: 0.46 at 3.3 rad/s, 0.53 at 4.2 rad/s,
-      # 0.59 at 5.1 rad/s impact pitch rate. (The paper's 0.67 also holds the
-      # middle legs' thrust during decompression.)
-      leg_damping_ratio: 0.127
       # --- Motors and amplifier (Fig. 6, eq. 14/17) --------------------------
       # Battery EMF [V]: the paper's own simulation fixes v_s at 23.5 V,
       # "roughly modeling the average battery voltage drop" (Sec. VI-D).

@@ -161,7 +161,7 @@ def test_fall_time_and_latched_debounce_are_one_period_of_a_toe_on_its_leg_sprin
     m_toe the leg's Rayleigh effective mass at its toe: from robot.yaml's leg_mass and leg_stiffness. A change
     of either there must bring the two defaults along."""
     from rhex_flip.control.contact_state import ContactConfig
-    from rhex_flip.sim.physical import leg_masses
+    from rhex_flip.model.legs import leg_masses
     from rhex_flip.sim.sim_params import load_sim_params
     robot = load_robot()
     _, m_toe = leg_masses(robot)

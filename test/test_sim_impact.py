@@ -12,11 +12,11 @@ import math
 import numpy as np
 import pytest
 
+from rhex_flip.model import legs
 from rhex_flip.model.kinematics import wrap
 from rhex_flip.model.motor import duty_from_torque
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim import Pose, Simulator, load_sim_params
-from rhex_flip.sim import physical
 
 ROBOT = load_robot()
 SURFACE = load_surface("linoleum")
@@ -32,7 +32,7 @@ def hold(sample, target, kp=20.0, kd=0.5):
 def fallback_impact(dimension: str, alpha0: float):
     """(alpha_dot before, alpha_dot after, min tail force during the collision, tail slide [m])."""
     sim = Simulator(ROBOT, PARAMS.replace(dimension=dimension), SURFACE, seed=0)
-    alpha_i, _ = physical.front_impact(ROBOT)
+    alpha_i, _ = legs.front_impact(ROBOT)
     target = np.array([0.0, 0.0, 0.0, 0.0, math.pi - alpha_i, math.pi - alpha_i])  # front: vertical at impact
     prev = sim.reset(Pose(alpha=alpha0, hip_angles=target), settle=False)
     before = None

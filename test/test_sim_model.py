@@ -5,6 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from rhex_flip.model import legs
 from rhex_flip.model.kinematics import wrap
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim import Pose, Simulator, load_sim_params
@@ -53,7 +54,7 @@ def test_total_mass_and_pitch_inertia_are_the_papers(sim):
 
 
 def test_leg_mass_split_keeps_the_uniform_rods_hip_inertia():
-    m_hip, m_toe = physical.leg_masses(ROBOT)
+    m_hip, m_toe = legs.leg_masses(ROBOT)
     assert m_hip + m_toe == pytest.approx(ROBOT.leg_mass)
     assert m_toe * ROBOT.l ** 2 == pytest.approx(ROBOT.leg_mass * ROBOT.l ** 2 / 3)
 
@@ -64,13 +65,13 @@ def test_hip_armature_is_the_reflected_rotor_inertia(sim):
         assert m.dof_armature[m.joint(f"hip_{n}").dofadr[0]] == pytest.approx(ROBOT.rotor_inertia / ROBOT.m_g ** 2)
         leg = m.joint(f"leg_{n}")
         assert m.jnt_stiffness[leg.id] == ROBOT.leg_stiffness
-        assert m.dof_damping[leg.dofadr[0]] == pytest.approx(physical.leg_damping(ROBOT, PARAMS.leg_damping_ratio))
+        assert m.dof_damping[leg.dofadr[0]] == pytest.approx(legs.leg_damping(ROBOT))
 
 
 def test_leg_damping_ratio_is_the_spring_mass_value_of_the_papers_restitution():
-    # sim.yaml's zeta is derived from the paper's k_r = 0.67 (linoleum, eq. 16)
-    assert physical.damping_ratio_for_restitution(SURFACE.k_r) == pytest.approx(PARAMS.leg_damping_ratio, abs=1e-3)
-    zeta = PARAMS.leg_damping_ratio
+    # robot.yaml's zeta is derived from the paper's k_r = 0.67 (linoleum, eq. 16)
+    assert legs.damping_ratio_for_restitution(SURFACE.k_r) == pytest.approx(ROBOT.leg_damping_ratio, abs=1e-3)
+    zeta = ROBOT.leg_damping_ratio
     assert math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)) == pytest.approx(SURFACE.k_r, abs=2e-3)
 
 

@@ -31,7 +31,6 @@ def test_default_file_loads_with_500_hz_control_period():
     ("timestep", 0.0, "sim.timestep"),
     ("timestep", -1e-3, "sim.timestep"),
     ("impratio", 0.5, "sim.impratio"),
-    ("leg_damping_ratio", 1.0, "sim.leg_damping_ratio"),
     ("battery_voltage", float("nan"), "sim.battery_voltage"),
     ("substeps", 2.5, "sim.substeps"),
     ("dimension", "2d", "sim.dimension"),

@@ -80,6 +80,8 @@ class RobotParams:
     # legs
     leg_mass: float = required("mass per leg", "kg", 0.0, 10.0)
     leg_stiffness: float = required("radial compliance per leg", "N/m", 0.0, 1e6, lo_open=True)
+    leg_damping_ratio: float = required("damping ratio of a leg's radial spring at the front-leg impact", "-",
+                                        0.0, 1.0, hi_open=True)
     leg_lateral_offset: float = required("hip plane offset from the sagittal plane (3D sim only)", "m", 0.0, 2.0)
     # Table III: hip motors
     r_d: float = required("amplifier (drive) resistance", "ohm", 0.0, 100.0)

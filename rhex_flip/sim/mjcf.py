@@ -14,7 +14,7 @@ upside down, rolled pi about x):
   that the whole robot's is I (physical.body_inertia);
 - six legs beside the body at (d_i, +-leg_lateral_offset, 0): a hip hinge
   about base_link y (rotor inertia reflected as armature), then a radial
-  slide along the leg (stiffness leg_stiffness, damping physical.leg_damping,
+  slide along the leg (stiffness leg_stiffness, damping legs.leg_damping,
   positive = compression) carrying the toe mass and a contact sphere;
 - root: planar (slide x, slide z, hinge y: the sagittal plane) or free (3d).
 Contacts: only the explicit pairs ground-body and ground-toe exist (every geom
@@ -24,6 +24,7 @@ solreffriction are used exactly as given (no max/solmix mixing of geom values).
 """
 from __future__ import annotations
 
+from rhex_flip.model import legs
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import RobotParams, SurfaceParams
 
@@ -77,8 +78,8 @@ def radial_leg_xml(robot: RobotParams, sim: SimParams, name: str) -> str:
     Its frame is the hip's, the leg along -z; the toe mass sits at l, the
     contact sphere's far surface at l, so an unloaded straight leg reaches l.
     """
-    _, m_toe = physical.leg_masses(robot)
-    c = physical.leg_damping(robot, sim.leg_damping_ratio)
+    _, m_toe = legs.leg_masses(robot)
+    c = legs.leg_damping(robot)
     r = robot.toe_radius
     return (f'<body name="toe_{name}">'
             f'<joint name="leg_{name}" type="slide" axis="0 0 1" stiffness="{robot.leg_stiffness!r}" '
@@ -91,7 +92,7 @@ def radial_leg_xml(robot: RobotParams, sim: SimParams, name: str) -> str:
 
 
 def _leg_xml(robot: RobotParams, sim: SimParams, name: str, hip) -> str:
-    m_hip, _ = physical.leg_masses(robot)
+    m_hip, _ = legs.leg_masses(robot)
     return (f'<body name="leg_{name}" pos="{_f(*hip)}">'
             f'<joint name="hip_{name}" type="hinge" axis="0 1 0" armature="{physical.hip_armature(robot)!r}"/>'
             f'<inertial pos="0 0 0" mass="{m_hip!r}" diaginertia="{_f(*[_POINT_INERTIA] * 3)}"/>'

@@ -47,7 +47,6 @@ class SimParams:
     toe_friction_timeconst: float = required("toe friction reference time constant", "s", 0.0, 1.0, lo_open=True)
     body_friction_timeconst: float = required("body friction reference time constant", "s", 0.0, 1.0,
                                               lo_open=True)
-    leg_damping_ratio: float = required("damping ratio of a leg's radial spring", "-", 0.0, 1.0, hi_open=True)
     battery_voltage: float = required("battery EMF", "V", 0.0, 100.0, lo_open=True)
     battery_resistance: float = required("battery internal resistance (0: stiff source)", "ohm", 0.0, 10.0)
     motor_inductance: float = required("armature inductance (0: off)", "H", 0.0, 1.0)
