@@ -54,6 +54,7 @@ class TrialLog:
     mu_t_estimate: float = math.nan   # the online toe friction fit at the end (thrust estimate_friction), or nan
     mu_t_sigma: float = math.nan
     mu_t_samples: int = 0
+    friction_samples: list = field(default_factory=list)   # the online fit's ForceSamples (estimate_friction)
 
     def add(self, **values):
         for k, v in values.items():
@@ -133,7 +134,9 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         log.add(t=s.t, pitch=g.alpha, pitch_rate=g.alpha_dot, est_pitch=e.pitch, est_rate=e.pitch_rate,
                 est_acc=e.pitch_acceleration, phase=int(out.phase), thrusts=out.thrust_count,
                 torque=out.motor_torque.copy(), duty=duty.copy(), tail_force=g.tail_normal_force,
-                tail_contact=g.tail_normal_force > 0.0, pair_contact=g.pair_contact.copy(),
+                tail_contact=g.tail_normal_force > 0.0, tail_force_x=g.tail_tangential_force,
+                toe_force=np.stack((g.toe_normal_force, g.toe_tangential_force), axis=1),
+                pair_contact=g.pair_contact.copy(),
                 pair_stuck=g.pair_stuck.copy(), est_contact=c.in_contact.copy(), est_stuck=stuck,
                 evidence=c.evidence, energy=g.body_energy(robot, z_rest), x=g.position[0], z=g.position[2],
                 toe_speed=c.toe_speed.copy(), toe_speed_sigma=c.toe_speed_sigma.copy(),
@@ -167,6 +170,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     log.thrusts, log.max_pitch, log.message = r.thrusts, r.max_pitch, r.message
     if out.friction is not None:
         log.mu_t_estimate, log.mu_t_sigma, log.mu_t_samples = out.friction.mu_t, out.friction.sigma, out.friction.samples
+        log.friction_samples = list(machine.policy.online.fit.used)
     if not started:
         log.message = f"never started: {gate.refusal()}"
     return log

@@ -72,6 +72,7 @@ EXECUTABLES = {
     "shell_bench": "rhex_flip.bench.shell_bench:main",
     "open_loop_tuning": "rhex_flip.bench.open_loop_tuning:main",
     "pumping": "rhex_flip.bench.pumping:main",
+    "friction_rows": "rhex_flip.bench.friction_rows:main",
 }
 
 

@@ -8,10 +8,13 @@ import subprocess
 import numpy as np
 import pytest
 
+from rhex_flip.bench import friction_rows
 from rhex_flip.closed_loop import run_flip
 from rhex_flip.control.flip_machine import Measurement, Phase
-from rhex_flip.control.friction_estimate import ACTUATION_DELAY, ForceSample, FrictionEstimator, OnlineFriction
+from rhex_flip.control.friction_estimate import (ACTUATION_DELAY, ForceSample, FrictionConfig, FrictionEstimator,
+                                                OnlineFriction)
 from rhex_flip.control.max_thrust import MaxThrustConfig
+from rhex_flip.model import legs
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.sim_params import load_sim_params
@@ -23,28 +26,48 @@ ROBOT = load_robot()
 LINO = load_surface("linoleum")
 
 
-def synthetic(rng, mu, mu_b=LINO.mu_b, noise=0.0):
+def synthetic(rng, mu, mu_b=LINO.mu_b, noise=0.0, forces=False):
     """A Thrust I sample built from the fit's own relations at toe friction mu: middle and front toes sliding
-    backward, the rear toe stuck under its spring, the tail sliding forward."""
+    backward and speeding up, the rear toe stuck under its spring and damper, the tail sliding forward; the
+    body's acceleration what the forces leave after the toes' masses took theirs."""
     p = ROBOT
-    r = p.toe_radius
+    r, n = p.toe_radius, p.motors_per_pair
+    m_toe = n * legs.leg_masses(p)[1]        # a pair's toes
     gamma = np.array([rng.uniform(0.6, 1.3), rng.uniform(0.3, 1.0), rng.uniform(0.3, 1.0)])
     compression = np.array([rng.uniform(0.005, 0.015), rng.uniform(-0.004, 0.002), rng.uniform(-0.004, 0.002)])
+    rate = np.array([rng.uniform(-0.2, 0.2), 0.0, 0.0])
+    toe_acc = np.array([0.0, rng.uniform(-40.0, 0.0), rng.uniform(-40.0, 0.0)])
     l_c = p.l - r - compression
     tau = np.zeros(3)
     tau[1:] = rng.uniform(-8.0, -3.0, 2)
     g_z = -tau / (l_c * np.cos(gamma) + mu * (l_c * np.sin(gamma) + r))
     g_y = mu * g_z
-    # the stuck rear toe: any ground force whose radial part its spring carries, balanced by its torque
+    # the stuck rear toe: any ground force whose radial part its spring and damper carry, balanced by its torque
     g_z[0] = rng.uniform(20.0, 60.0)
-    spring = p.motors_per_pair * p.leg_stiffness * compression[0]
+    spring = n * (p.leg_stiffness * compression[0] + legs.leg_damping(p) * rate[0])
     g_y[0] = (math.sin(gamma[0]) * g_z[0] - spring) / math.cos(gamma[0])
     tau[0] = -(l_c[0] * math.cos(gamma[0]) * g_z[0] + (l_c[0] * math.sin(gamma[0]) + r) * g_y[0])
     f_zc = rng.uniform(0.0, 50.0)
-    acc = np.array([(g_y.sum() - mu_b * f_zc) / p.m, 0.0, (g_z.sum() + f_zc) / p.m - GRAVITY])
+    body = p.m - 3 * m_toe
+    acc = np.array([(g_y.sum() - mu_b * f_zc - m_toe * toe_acc.sum()) / body, 0.0,
+                    (g_z.sum() + f_zc - p.m * GRAVITY) / body])
     acc += noise * rng.standard_normal(3)
-    return ForceSample(0.1, acc, gamma, tau + noise * rng.standard_normal(3), np.ones(3, bool), compression,
-                       np.array([0.0, -0.3, -0.4]), np.full(3, 0.01), 0.2, 0.01)
+    sample = ForceSample(0.1, acc, gamma, tau + noise * rng.standard_normal(3), np.ones(3, bool), compression,
+                         np.array([0.0, -0.3, -0.4]), np.full(3, 0.01), 0.2, 0.01, rate, toe_acc)
+    return (sample, (g_z, g_y, f_zc, -mu_b * f_zc)) if forces else sample
+
+
+def test_every_row_holds_for_the_ground_forces_that_made_the_sample():
+    """The balances with the toes' masses, each pair's torque, the stuck rear leg's spring and damper: given
+    the forces the sample was built from, nothing is left over; a force off by 1 N shows in its rows."""
+    fit = FrictionEstimator(ROBOT, LINO)
+    sample, (g_z, g_y, f_zc, g_yc) = synthetic(np.random.default_rng(2), 0.5, forces=True)
+    errors = fit.row_errors(sample, g_z, g_y, f_zc, g_yc)
+    assert set(errors) == {"z", "y", "tau0", "tau1", "tau2", "spring"}
+    assert max(abs(e) for e in errors.values()) < 1e-9
+    off = fit.row_errors(sample, g_z + np.array([1.0, 0.0, 0.0]), g_y, f_zc, g_yc)
+    assert off["z"] == pytest.approx(-1.0) and off["y"] == pytest.approx(0.0, abs=1e-9)
+    assert abs(off["tau0"]) > 0.05 and abs(off["spring"]) > 0.5 and off["tau1"] == pytest.approx(0.0, abs=1e-9)
 
 
 @pytest.mark.parametrize("mu", [0.25, 0.39, 0.7, 1.1])
@@ -112,8 +135,18 @@ def test_the_loop_feeds_a_sample_the_torque_commanded_actuation_delay_cycles_bef
 
 def test_the_closed_loop_fit_on_linoleum_reads_the_plant_s_friction_and_the_flip_still_succeeds():
     log = run_flip(ROBOT, LINO, load_sim_params(None), seed=1, thrust_config=MaxThrustConfig(estimate_friction=True))
-    assert log.success and log.mu_t_samples >= 10
-    assert log.mu_t_estimate == pytest.approx(LINO.mu_t, abs=0.05)   # measured 0.36-0.40 over seeds 1-20
+    assert log.success and log.mu_t_samples >= 10 and len(log.friction_samples) == log.mu_t_samples
+    assert log.mu_t_estimate == pytest.approx(LINO.mu_t, abs=0.05)   # measured 0.36-0.42 over seeds 1-20
+    # Each row's error with the simulator's own ground forces in it is of the size the fit weights it with
+    # (its sigma: the RMS over four surfaces, bench/friction_rows.py), and the horizontal balance, with the
+    # toes' masses, is not biased by the ~4 N the body's mass alone leaves (docs/MEASUREMENTS.md).
+    cfg = FrictionConfig()
+    errors = {kind: np.asarray(e) for kind, e in friction_rows.row_errors(ROBOT, LINO, log).items()}
+    assert set(errors) == set(friction_rows.KINDS)
+    for kind, field in friction_rows.KINDS.items():
+        rms = float(np.sqrt(np.mean(errors[kind] ** 2)))
+        assert 0.5 * getattr(cfg, field) < rms < 2.0 * getattr(cfg, field), (kind, rms)
+    assert abs(np.median(errors["horizontal balance"])) < 2.0
 
 
 def test_flip_trial_estimate_friction_reports_the_fit_from_the_graph(tmp_path):

@@ -3,30 +3,37 @@
 The paper fits mu_t offline to the thrust's pitch rate (Fig. 8). The rigid
 model behind that fit reads the compliant robot 0.1-0.3 off even given the
 true state (docs/MEASUREMENTS.md), so this fit uses the relations that hold
-for RHex's spring legs, sample by sample:
+for RHex's spring legs (model/legs.py: a toe point mass on a damped radial
+spring), sample by sample, with the ground forces of the touching toes and
+the tail corner as unknowns:
 
-- a touching leg is a massless link whose torque balances the ground force's
+- each touching leg is a link whose torque balances the ground force's
   moment about the hip; the torque that reaches it is the motor's less what
   turns the rotor and the toe, tau_leg = tau_motor - J_leg phi_dd
-  (J_leg = reflected rotor inertia + toe mass l^2). A sliding middle or
-  front toe (backward, beyond slide_sigmas of its speed estimate) has its
-  ground force on the friction cone, G_y = mu_t G_z, so
-      G_z (l_c cos g + mu_t (l_c sin g + r)) = -tau_leg,   l_c = l - r - delta;
-- the rear toe, stuck, takes the force its torque and its spring give,
-      l_c cos g G_z + (l_c sin g + r) G_y = -tau_leg,   sin g G_z - cos g G_y = n k delta,
-  and sliding (either way, by its speed), G_y = -+mu_t G_z instead of the spring row;
-- the tail corner carries the rest, sliding with the surface's mu_b (or at
-  rest, any tangential force),
-      sum G_z + F_zc = m (a_z + g),   sum G_y + G_yc = m a_y,   G_yc = -+mu_b F_zc,
-  a the body's acceleration from the accelerometer (world frame).
+  (J_leg = reflected rotor inertia + toe mass l^2), so
+      l_c cos g G_z + (l_c sin g + r) G_y = -tau_leg,   l_c = l - r - delta;
+- a sliding middle or front toe (backward, beyond slide_sigmas of its speed
+  estimate) has its ground force on the friction cone, G_y = mu_t G_z;
+- the rear toe, stuck, pushes with what its spring and damper carry,
+      sin g G_z - cos g G_y = n (k delta + c delta_dot),
+  and sliding (either way, by its speed), G_y = -+mu_t G_z instead;
+- the robot's momentum: the body (accelerometer) and the toes (their point
+  masses m_toe, on the ground: no vertical acceleration, and along it the
+  rate of their estimated slide speed) take the ground forces,
+      sum G_z + F_zc = m (a_z + g) - m_toe a_z (per touching toe),
+      sum G_y + G_yc = m a_y + m_toe (a_toe - a_y) (per touching toe),
+  the tail corner sliding with the surface's mu_b (G_yc = -+mu_b F_zc) or at
+  rest (any G_yc).
 
-For each mu_t of a grid, the sample's unknown rear and tail forces follow by
-weighted least squares; what is left over is what that mu_t cannot explain.
-The estimate minimises those residuals under a robust loss (estimate()), its
-sigma is the least-squares curvature scaled by the residual per sample. The
-weights (FrictionConfig's *_sigma) set only the rows' relative scale; they
-were set once from the sensors and the leg model, not varied. The forces
-come from the robot's constants (mass, motor model, leg stiffness): the fit is
+For each mu_t of a grid, the sample's unknown forces follow by weighted least
+squares; what is left over is what that mu_t cannot explain. The estimate
+minimises those residuals under a robust loss (estimate()), its sigma is the
+least-squares curvature scaled by the residual per sample. Each row's weight
+is the RMS error of that row measured against the simulator's own contact
+forces (bench/friction_rows.py; FrictionConfig): the sliding legs' torques,
+whose hips accelerate by hundreds of rad/s^2 within a period while the
+encoders give period means, are a tenth as sure as the stuck rear leg's. The
+forces come from the robot's constants (mass, motor model, legs): the fit is
 as good as those are (docs/MEASUREMENTS.md, "Online toe friction"). Signs:
 mu_t acts against each contact's sliding, as in model.dynamics.
 """
@@ -35,12 +42,13 @@ from __future__ import annotations
 import math
 import statistics
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from rhex_flip.model import dynamics as dyn
 from rhex_flip.model import kinematics as kin
+from rhex_flip.model import legs
 from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.motor import duty_from_torque, leg_inertia, torque_from_duty
 from rhex_flip.model.params import RobotParams, SurfaceParams
@@ -69,12 +77,19 @@ class FrictionConfig:
     min_samples: int = param(10, "samples before the estimate may be used", "", 1, 10000, declared=False)
     confident_sigma: float = param(0.03, "the LP uses the estimate once its 1-sigma is below this", "-",
                                    0.0, 1.0, lo_open=True, declared=False)
-    force_sigma: float = param(2.0, "1-sigma of the force balances (accelerometer, leg masses)", "N", 0.0, 1e3,
-                               lo_open=True, declared=False)
-    torque_sigma: float = param(0.3, "1-sigma of a pair's torque on its leg (motor model, hip acceleration)",
-                                "N m", 0.0, 1e3, lo_open=True, declared=False)
-    compression_sigma: float = param(0.002, "1-sigma of the estimated leg compression", "m", 0.0, 1.0,
-                                     lo_open=True, declared=False)
+    # Each row's 1-sigma: its RMS error against MuJoCo's period-mean contact forces, closed loop, linoleum,
+    # carpet, asphalt and packed dirt, seeds 1-3, Thrust I samples (`friction_rows --seeds 3`, MEASUREMENTS).
+    vertical_sigma: float = param(8.5, "1-sigma of the vertical force balance (accelerometer, leg masses)", "N",
+                                  0.0, 1e3, lo_open=True, declared=False)
+    horizontal_sigma: float = param(4.7, "1-sigma of the horizontal force balance", "N", 0.0, 1e3, lo_open=True,
+                                    declared=False)
+    rear_torque_sigma: float = param(0.32, "1-sigma of the rear pair's torque on its legs (motor model)",
+                                     "N m", 0.0, 1e3, lo_open=True, declared=False)
+    slide_torque_sigma: float = param(2.06, "1-sigma of a sliding pair's torque on its legs (motor model, hip "
+                                      "acceleration from period-mean encoder speeds)", "N m", 0.0, 1e3,
+                                      lo_open=True, declared=False)
+    spring_sigma: float = param(5.5, "1-sigma of the stuck rear pair's spring and damper force (estimated "
+                                "compression and its rate)", "N", 0.0, 1e3, lo_open=True, declared=False)
 
     def __post_init__(self):
         validate(self)
@@ -102,6 +117,9 @@ class ForceSample:
     toe_speed_sigma: np.ndarray  # (3,) [m/s]
     tail_speed: float            # [m/s] the tail corner along the ground, + forward
     tail_speed_sigma: float      # [m/s]
+    compression_rate: np.ndarray = field(default_factory=lambda: np.zeros(3))     # (3,) [m/s]
+    toe_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))     # (3,) [m/s^2] along the ground
+    t: float = math.nan          # [s] the sample's time
 
 
 class FrictionEstimator:
@@ -110,10 +128,14 @@ class FrictionEstimator:
     def __init__(self, robot: RobotParams, surface: SurfaceParams, config: FrictionConfig = FrictionConfig()):
         self.robot, self.mu_b, self.cfg = robot, surface.mu_b, config
         self.grid = np.arange(config.mu_min, config.mu_max + 0.5 * config.mu_step, config.mu_step)
+        self._mu2 = self.grid * self.grid
+        self._pair_damping = robot.motors_per_pair * legs.leg_damping(robot)   # [N s/m]
+        self._toe_mass = robot.motors_per_pair * legs.leg_masses(robot)[1]     # [kg] a pair's toes
         self.reset()
 
     def reset(self) -> None:
         self.curves: list[np.ndarray] = []   # per sample: its squared weighted residual at each grid mu_t
+        self.used: list[ForceSample] = []    # ... and the sample (bench/friction_rows.py checks the rows on them)
         self._estimate: FrictionEstimate | None = None   # estimate() of these curves (a control cycle asks twice)
 
     @property
@@ -139,6 +161,7 @@ class FrictionEstimator:
         if curve is None:
             return False
         self.curves.append(curve)
+        self.used.append(s)
         self._estimate = None
         return True
 
@@ -177,62 +200,137 @@ class FrictionEstimator:
         confident = n >= self.cfg.min_samples and sigma <= self.cfg.confident_sigma
         return FrictionEstimate(mu, sigma, n, confident)
 
+    def rows(self, s: ForceSample) -> "_Rows":
+        """The sample's rows: what each measures (the balances with the toes' masses, the legs' torques, the
+        stuck rear leg's spring and damper), its weight, and the geometry of the unknown forces."""
+        p, cfg = self.robot, self.cfg
+        c = np.asarray(s.in_contact, dtype=bool)
+        compression = np.where(np.isfinite(s.compression), s.compression, 0.0)
+        rear = self.direction(s.toe_speed[0], s.toe_speed_sigma[0]) if c[0] else None
+        a, m_toe = s.acceleration, self._toe_mass
+        a_toe = np.where(c, s.toe_acceleration, 0.0)
+        if rear == 0:
+            a_toe[0] = 0.0
+        sigma = {"z": cfg.vertical_sigma, "y": cfg.horizontal_sigma}
+        measured = {"z": p.m * (a[2] + GRAVITY) - m_toe * a[2] * c.sum(),
+                    "y": p.m * a[0] + m_toe * float(np.sum(np.where(c, a_toe - a[0], 0.0)))}
+        for i in np.flatnonzero(c):
+            sigma[f"tau{i}"] = cfg.rear_torque_sigma if i == 0 else cfg.slide_torque_sigma
+            measured[f"tau{i}"] = -s.leg_torque[i]
+        if rear == 0:
+            sigma["spring"] = cfg.spring_sigma
+            measured["spring"] = dyn.spring_force(p, compression[0]) + self._pair_damping * s.compression_rate[0]
+        return _Rows(tuple(sigma), np.array(list(sigma.values())), np.array(list(measured.values())),
+                     p.l - p.toe_radius - compression, np.asarray(s.gamma, dtype=float), p.toe_radius, c, rear,
+                     self.direction(s.tail_speed, s.tail_speed_sigma))
+
+    def row_errors(self, s: ForceSample, g_z, g_y, f_zc: float, g_yc: float) -> dict[str, float]:
+        """Each row's measured value less what the given ground forces (per pair (3,), and the tail's) make of
+        it: the rows' errors when those are the true forces (bench/friction_rows.py)."""
+        rows = self.rows(s)
+        predicted = np.zeros(len(rows.names))
+        for i in np.flatnonzero(rows.touching):
+            predicted += g_z[i] * rows.toe(i, 1.0, 0.0)[0] + g_y[i] * rows.toe(i, 0.0, 1.0)[0]
+        predicted += f_zc * rows.unit("z") + g_yc * rows.unit("y")
+        return dict(zip(rows.names, (rows.measured - predicted).tolist()))
+
     def _residuals(self, s: ForceSample) -> np.ndarray | None:
         """The sample's squared weighted least-squares residual at each grid mu_t, or None if it has no
         degree of freedom left (rear toe and tail both at rest: their tangential forces explain anything).
 
-        Unknowns [G_z1, G_y1, F_zc, G_yc]: the rear toe's and the tail corner's ground forces. A sliding rear
-        toe has G_y1 = -dir mu_t G_z1, a sliding tail G_yc = -dir mu_b F_zc; a rear toe in the air none."""
-        p, cfg, mu = self.robot, self.cfg, self.grid
-        r, g, c = p.toe_radius, s.gamma, s.in_contact
-        l_c = p.l - r - np.nan_to_num(s.compression)
-        sum_z = np.zeros(mu.size)
+        Unknowns: the touching toes' and the tail corner's ground forces, each a column of the rows that is
+        A0 + mu_t A1. The columns free of mu_t (a stuck rear toe's G_z1, G_y1; the tail's) are projected out
+        once; the rest (a sliding toe's normal force, its friction on the cone) are solved per grid point in
+        closed form."""
+        mu, mu2 = self.grid, self._mu2
+        rows = self.rows(s)
+        w = 1.0 / rows.sigma
+        b = w * rows.measured
+        fixed = [rows.unit("z") - rows.tail * self.mu_b * rows.unit("y")]   # the tail: G_yc = -+mu_b F_zc
+        if rows.tail == 0:
+            fixed.append(rows.unit("y"))                                     # ... or at rest, any G_yc
+        varying = []
+        if rows.rear == 0:
+            fixed += [rows.toe(0, 1.0, 0.0)[0], rows.toe(0, 0.0, 1.0)[0]]   # G_z1 and G_y1, each free
+        elif rows.rear is not None:
+            varying.append(rows.toe(0, 1.0, 0.0, -float(rows.rear)))        # G_y1 = -+mu_t G_z1
         for i in (1, 2):
-            if c[i]:
-                sum_z -= s.leg_torque[i] / (l_c[i] * math.cos(g[i]) + mu * (l_c[i] * math.sin(g[i]) + r))
-        wf, wt = 1.0 / cfg.force_sigma, 1.0 / cfg.torque_sigma
-        wc = 1.0 / (dyn.pair_stiffness(p) * cfg.compression_sigma)
-        rows = [[wf, 0.0, wf, 0.0], [0.0, wf, 0.0, wf]]                   # z and y balances
-        rhs = [wf * (p.m * (s.acceleration[2] + GRAVITY) - sum_z), wf * (p.m * s.acceleration[0] - mu * sum_z)]
-        rear = self.direction(s.toe_speed[0], s.toe_speed_sigma[0]) if c[0] else None
-        if c[0]:
-            cg, sg = math.cos(g[0]), math.sin(g[0])
-            rows.append([wt * l_c[0] * cg, wt * (l_c[0] * sg + r), 0.0, 0.0])   # the rear leg's torque
-            rhs.append(np.full(mu.size, -wt * s.leg_torque[0]))
-            if rear == 0:                                                    # ... and its spring
-                rows.append([wc * sg, -wc * cg, 0.0, 0.0])
-                rhs.append(np.full(mu.size, wc * dyn.spring_force(p, np.nan_to_num(s.compression[0]))))
-        a0, b = np.array(rows), np.stack(rhs, axis=1)                    # (rows, 4), (grid, rows)
-        tail = self.direction(s.tail_speed, s.tail_speed_sigma)
-        fixed = [[0.0, 0.0, 1.0, -tail * self.mu_b]] + ([[0.0, 0.0, 0.0, 1.0]] if tail == 0 else [])   # F_zc (, G_yc)
-        if rear == 0:
-            fixed += [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]         # G_z1, G_y1
-        unknowns = len(fixed) + (1 if rear else 0)
-        if len(rows) <= unknowns:
+            if rows.touching[i]:
+                varying.append(rows.toe(i, 1.0, 0.0, 1.0))                  # sliding backward: G_y = +mu_t G_z
+        if len(rows.names) <= len(fixed) + len(varying):
             return None
-        a_fixed = a0 @ np.array(fixed).T                                 # (rows, k): the columns mu_t leaves alone
-        if not rear:
-            # a matrix the same at every mu_t: residual = |(I - A A+) b|^2, one projection for the grid
-            q = np.eye(len(rows)) - a_fixed @ np.linalg.pinv(a_fixed)
-            return np.einsum("gi,ij,gj->g", b, q, b)
-        # a sliding rear toe: G_y1 = -rear mu_t G_z1, a column per grid point
-        col = a0[:, 0][None, :] - rear * mu[:, None] * a0[:, 1][None, :]   # (grid, rows)
-        a = np.concatenate((col[:, :, None], np.broadcast_to(a_fixed, (mu.size,) + a_fixed.shape)), axis=2)
-        x = np.linalg.solve(np.einsum("gnk,gnl->gkl", a, a), np.einsum("gnk,gn->gk", a, b)[:, :, None])[:, :, 0]
-        e = np.einsum("gnk,gk->gn", a, x) - b
-        return np.einsum("gn,gn->g", e, e)
+        basis, _ = np.linalg.qr(np.array(fixed).T * w[:, None])             # the mu_t-free forces' span
+        project = lambda x: x - basis @ (basis.T @ x)                        # noqa: E731 - what they cannot explain
+        base = float(b @ project(b))
+        if not varying:
+            return np.full(mu.size, base)
+        b0 = np.array([project(w * c0) for c0, _ in varying])               # (k, rows)
+        b1 = np.array([project(w * c1) for _, c1 in varying])
+        # normal equations per grid point: N(mu) x = v(mu), N = B^T B with B = b0 + mu b1 (projected)
+        n0, n1, n2 = b0 @ b0.T, b0 @ b1.T + b1 @ b0.T, b1 @ b1.T
+        v0, v1 = b0 @ b, b1 @ b
+        if len(varying) == 1:
+            v = v0[0] + mu * v1[0]
+            explained = v * v / np.maximum(n0[0, 0] + mu * n1[0, 0] + mu2 * n2[0, 0], 1e-300)
+        elif len(varying) == 2:
+            a11, a12, a22 = (n0[i, j] + mu * n1[i, j] + mu2 * n2[i, j] for i, j in ((0, 0), (0, 1), (1, 1)))
+            x1, x2 = v0[0] + mu * v1[0], v0[1] + mu * v1[1]
+            det = np.maximum(a11 * a22 - a12 * a12, 1e-300)
+            explained = (a22 * x1 * x1 - 2.0 * a12 * x1 * x2 + a11 * x2 * x2) / det
+        else:
+            nm = n0[None] + mu[:, None, None] * n1[None] + mu2[:, None, None] * n2[None]
+            v = v0[None] + mu[:, None] * v1[None]
+            explained = np.einsum("gk,gk->g", v, np.linalg.solve(nm, v[:, :, None])[:, :, 0])
+        return np.maximum(base - explained, 0.0)
 
 
-def force_sample(robot: RobotParams, m: Measurement, hip_speed6_before, motor_torque6, dt: float) -> ForceSample:
+@dataclass(frozen=True)
+class _Rows:
+    """One sample's rows (FrictionEstimator.rows): names, 1-sigma, measured value; the unknowns' geometry."""
+
+    names: tuple[str, ...]   # "z", "y" (balances), "tau<i>" per touching pair, "spring" for a stuck rear toe
+    sigma: np.ndarray
+    measured: np.ndarray
+    l_c: np.ndarray          # (3,) [m] hip to toe-sphere centre
+    gamma: np.ndarray        # (3,) [rad] toe angles
+    r: float                 # [m] toe radius
+    touching: np.ndarray     # (3,) bool
+    rear: int | None         # the rear toe's slide direction (0: stuck), None when it does not touch
+    tail: int                # the tail corner's slide direction (0: at rest)
+
+    def unit(self, name: str) -> np.ndarray:
+        return np.eye(len(self.names))[self.names.index(name)]
+
+    def toe(self, i: int, g_z: float, g_y: float, g_y_mu: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """What a ground force on pair i's toe adds to the rows, per unit of its unknown: G_z = g_z, G_y =
+        g_y + mu_t g_y_mu; (the part free of mu_t, the part times mu_t)."""
+        c0, c1 = np.zeros(len(self.names)), np.zeros(len(self.names))
+        cg, sg = math.cos(self.gamma[i]), math.sin(self.gamma[i])
+        lever_y = self.l_c[i] * sg + self.r
+        c0[self.names.index("z")] = g_z
+        c0[self.names.index("y")], c1[self.names.index("y")] = g_y, g_y_mu
+        tau = self.names.index(f"tau{i}")
+        c0[tau], c1[tau] = self.l_c[i] * cg * g_z + lever_y * g_y, lever_y * g_y_mu
+        if i == 0 and "spring" in self.names:
+            c0[self.names.index("spring")] = sg * g_z - cg * g_y
+        return c0, c1
+
+
+def force_sample(robot: RobotParams, m: Measurement, before: Measurement, motor_torque6,
+                 earlier: Measurement | None = None) -> ForceSample:
     """A ForceSample from one period's measurement m: the motor torque that acted over the period and the hip
-    speeds at its start give the pair torques on the legs.
+    speeds at its start (`before`, the previous sample) give the pair torques on the legs; the compression
+    rate is that of the last period, the toes' acceleration that over the last two (from `earlier`, the
+    sample before `before`, if given): the one-period difference of the detector's toe speed measured twice
+    the two-period one's error against the simulated toes (docs/MEASUREMENTS.md).
 
     The toe speed's sigma grows by what the contact detector's extrapolation of the encoders' period-mean
     speed to the sample's time adds (half the change since the last sample, on the toe's lever
     l_c / sin g + r): static toes under a hip that accelerates read up to ~3 of the detector's sigma off.
     The tail corner's speed is the body's, y_t' = y_b' + e_z alpha', e_z its height below the COM.
     """
-    change6 = np.asarray(m.hip_speed, float) - np.asarray(hip_speed6_before, float)
+    dt = m.t - before.t
+    change6 = np.asarray(m.hip_speed, float) - np.asarray(before.hip_speed, float)
     leg6 = np.asarray(motor_torque6, float) - leg_inertia(robot) * change6 / dt
     gamma = kin.toe_angles(m.pitch, m.pair_angle())
     compression = np.asarray(m.compression, float)
@@ -241,9 +339,14 @@ def force_sample(robot: RobotParams, m: Measurement, hip_speed6_before, motor_to
         lever = np.abs(l_c / np.sin(gamma)) + robot.toe_radius
     sigma = np.hypot(np.asarray(m.toe_speed_sigma, float), 0.5 * np.abs(kin.pair_mean(change6)) * lever)
     _, e_z = kin.com_from_tail(robot, m.pitch)
+    rate = (compression - np.asarray(before.compression, float)) / dt if before.compression is not None else 0.0
+    first = earlier if earlier is not None and earlier.toe_speed is not None and m.t > earlier.t else before
+    toe_acc = (np.asarray(m.toe_speed, float) - np.asarray(first.toe_speed, float)) / (m.t - first.t) \
+        if first.toe_speed is not None else np.zeros(3)
     return ForceSample(m.pitch, np.asarray(m.acceleration, float), gamma, leg6.reshape(3, 2).sum(1),
                        np.asarray(m.in_contact, bool), compression, np.asarray(m.toe_speed, float), sigma,
-                       float(m.velocity[0] + e_z * m.pitch_rate), float(m.velocity_sigma))
+                       float(m.velocity[0] + e_z * m.pitch_rate), float(m.velocity_sigma),
+                       np.nan_to_num(np.broadcast_to(rate, (3,)).astype(float)), np.nan_to_num(toe_acc), float(m.t))
 
 
 @dataclass(frozen=True)
@@ -265,20 +368,22 @@ class OnlineFriction:
         self.robot = robot
         self.fit = FrictionEstimator(robot, surface, config)
         self._commands: deque[_Command] = deque(maxlen=ACTUATION_DELAY)
-        self._last: Measurement | None = None
+        self._previous: deque[Measurement] = deque(maxlen=2)   # the last two measurements, newest last
 
     def record(self, m: Measurement, phase: Phase, motor_torque) -> None:
-        p, last = self.robot, self._last
+        p = self.robot
+        last = self._previous[-1] if self._previous else None
         if (len(self._commands) == ACTUATION_DELAY and self._commands[0].phase == Phase.THRUST_I
                 and last is not None and m.t > last.t and m.acceleration is not None and m.toe_speed is not None
                 and m.velocity is not None):
             cmd = self._commands[0]
             duty = np.clip(duty_from_torque(p, cmd.motor_torque, cmd.hip_speed, cmd.battery_voltage), -1.0, 1.0)
             acted = torque_from_duty(p, duty, m.hip_speed, m.battery_voltage)
-            self.fit.update(force_sample(p, m, last.hip_speed, acted, m.t - last.t))
+            earlier = self._previous[0] if len(self._previous) == 2 else None
+            self.fit.update(force_sample(p, m, last, acted, earlier))
         self._commands.append(_Command(phase, np.array(motor_torque, dtype=float), np.array(m.hip_speed, dtype=float),
                                        float(m.battery_voltage)))
-        self._last = m
+        self._previous.append(m)
 
     def estimate(self) -> FrictionEstimate:
         return self.fit.estimate()

@@ -1,7 +1,8 @@
 """What the simulated robot cannot measure, from the simulator's state: for tests, trials and reports."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,7 +28,11 @@ class GroundTruth:
     than sim.stuck_speed;
     pair_contact (3,), pair_stuck (3,): rear, middle, front pair: a toe of the
     pair touches; the pair touches and every touching toe of it is stuck;
-    supply_voltage: the amplifiers' actual v_s [V].
+    supply_voltage: the amplifiers' actual v_s [V];
+    toe_tangential_force (6,), tail_tangential_force: the ground's force on
+    each toe and on the body along world x [N], means over the last period
+    like the normal forces (nan where the plant does not resolve them: the
+    model plant).
     """
 
     alpha: float
@@ -48,6 +53,8 @@ class GroundTruth:
     pair_contact: np.ndarray
     pair_stuck: np.ndarray
     supply_voltage: float
+    toe_tangential_force: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
+    tail_tangential_force: float = math.nan
 
     def body_energy(self, robot: RobotParams, z_rest: float) -> float:
         """Kinetic + potential energy of the body [J] (potential from the resting COM height z_rest)."""

@@ -35,6 +35,7 @@ from .sim_params import SimParams
 N_HIPS = 6
 _MOTOR_BITS = 1 << np.arange(N_HIPS)  # motor k is in actuator group k (mjOption.disableactuator bit k)
 _ALL_OFF = int(_MOTOR_BITS.sum())
+_Z_X = [5, 3]   # cfrc_ext columns of the world z and x force
 
 
 @dataclass(frozen=True)
@@ -125,7 +126,7 @@ class Simulator:
                                     for n in physical.HIP_NAMES])
         # base_link, then the six toe bodies: whose ground contact forces are reported
         self._contact_bodies = np.concatenate(([self._base], m.geom_bodyid[self._toe_geoms]))
-        self._normal_impulse = np.zeros(1 + N_HIPS)
+        self._contact_impulse = np.zeros((1 + N_HIPS, 2))   # per contact body: period-mean (z, x) world force
         self._gyro_adr = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "gyro")]
         self._accel_adr = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "accel")]
         self._imu_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "imu")
@@ -192,7 +193,7 @@ class Simulator:
         self._gyro.reset()
         self._accel.reset()
         self._encoders.reset(d.qpos[self._hip_q])
-        self._normal_impulse[:] = d.cfrc_ext[self._contact_bodies, 5]
+        self._contact_impulse[:] = d.cfrc_ext[self._contact_bodies][:, _Z_X]
         self._imu_motion = None
         self._sense(sp.control_period)
         return self.sample()
@@ -249,20 +250,21 @@ class Simulator:
         return np.where(ok, a, 0.0), int(np.dot(~ok, _MOTOR_BITS))
 
     def _advance(self, n: int) -> None:
-        """n physics steps, accumulating the contact normal forces (impulse averages for the ground truth).
+        """n physics steps, accumulating the contact forces (impulse averages for the ground truth).
 
         The ground is the plane z = 0, so the normal force on a body is the z
-        component of MuJoCo's contact force on it (cfrc_ext, world frame). It
-        is averaged over the period because MuJoCo's sliding contacts chatter
-        at the physics-step scale (its convex friction model lifts a sliding
+        component of MuJoCo's contact force on it (cfrc_ext, world frame), the
+        tangential one (in the sagittal plane) its x component. They are
+        averaged over the period because MuJoCo's sliding contacts chatter at
+        the physics-step scale (its convex friction model lifts a sliding
         contact by ~ mu * slip per step): the instantaneous force is spiky,
         its impulse per period is the physical one.
         """
-        m, d, acc = self.model, self.data, self._normal_impulse
+        m, d, acc = self.model, self.data, self._contact_impulse
         acc[:] = 0.0
         for _ in range(n):
             mujoco.mj_step(m, d)
-            acc += d.cfrc_ext[self._contact_bodies, 5]
+            acc += d.cfrc_ext[self._contact_bodies][:, _Z_X]
         acc /= n
 
     def set_battery_emf(self, emf: float) -> None:
@@ -375,7 +377,7 @@ class Simulator:
         ndz = wx * ny - wy * nx  # (omega x n)_z
         alpha_dot = (nx * ndz - nz * ndx) / (nx * nx + nz * nz)
 
-        toe_fn = self._normal_impulse[1:].copy()
+        toe_fn = self._contact_impulse[1:, 0].copy()
         contact = toe_fn > 0.0
         slip_x, slip_y = self._toe_slip()
         slip_x[~contact] = 0.0
@@ -391,7 +393,8 @@ class Simulator:
             orientation=d.xquat[b].copy(), angular_velocity=cvel[:3] @ rot,
             hip_angle=kin.wrap(d.qpos[self._hip_q]), hip_velocity=d.qvel[self._hip_v],
             leg_compression=d.qpos[self._leg_q],
-            tail_normal_force=float(self._normal_impulse[0]), toe_normal_force=toe_fn,
+            tail_normal_force=float(self._contact_impulse[0, 0]), toe_normal_force=toe_fn,
             toe_slip_speed=slip, toe_slip_velocity=slip_x,
             toe_contact=contact, toe_stuck=stuck, pair_contact=pair_contact, pair_stuck=pair_stuck,
-            supply_voltage=float(self.supply_voltage))
+            supply_voltage=float(self.supply_voltage), toe_tangential_force=self._contact_impulse[1:, 1].copy(),
+            tail_tangential_force=float(self._contact_impulse[0, 1]))
