@@ -7,13 +7,11 @@ for RHex's spring legs (model/legs.py: a toe point mass on a damped radial
 spring), sample by sample, with the ground forces of the touching toes and
 the tail corner as unknowns:
 
-- each touching leg is a massless link between its motor and its toe's
-  point mass: the ground force's moment about the hip balances the torque
-  that reaches the link, the motor's less what turns the rotor,
-  tau_leg = tau_motor - J_rotor phi_dd, and what the toe's weight and its
-  acceleration along the ground (a_toe) take,
-      l_c cos g G_z + (l_c sin g + r) G_y = -tau_leg + n m_toe (l - delta) (cos g g + sin g a_toe),
-  l_c = l - r - delta (the toe sphere's centre);
+- each touching leg is a link whose torque balances the ground force's
+  moment about the hip; the torque that reaches it is the motor's less what
+  turns the rotor and the toe, tau_leg = tau_motor - J_leg phi_dd
+  (J_leg = reflected rotor inertia + toe mass l^2), so
+      l_c cos g G_z + (l_c sin g + r) G_y = -tau_leg,   l_c = l - r - delta;
 - a sliding middle or front toe (backward, beyond slide_sigmas of its speed
   estimate) has its ground force on the friction cone, G_y = mu_t G_z;
 - the rear toe, stuck, pushes with what its spring and damper carry,
@@ -52,7 +50,7 @@ from rhex_flip.model import dynamics as dyn
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model import legs
 from rhex_flip.model.dynamics import GRAVITY
-from rhex_flip.model.motor import duty_from_torque, rotor_armature, torque_from_duty
+from rhex_flip.model.motor import duty_from_torque, leg_inertia, torque_from_duty
 from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.spec import param, validate
 
@@ -83,14 +81,14 @@ class FrictionConfig:
     # carpet, asphalt and packed dirt, seeds 1-3, Thrust I samples (`friction_rows --seeds 3`, MEASUREMENTS).
     vertical_sigma: float = param(8.5, "1-sigma of the vertical force balance (accelerometer, leg masses)", "N",
                                   0.0, 1e3, lo_open=True, declared=False)
-    horizontal_sigma: float = param(4.6, "1-sigma of the horizontal force balance", "N", 0.0, 1e3, lo_open=True,
+    horizontal_sigma: float = param(4.7, "1-sigma of the horizontal force balance", "N", 0.0, 1e3, lo_open=True,
                                     declared=False)
-    rear_torque_sigma: float = param(0.20, "1-sigma of the rear pair's torque on its legs (motor model)",
+    rear_torque_sigma: float = param(0.32, "1-sigma of the rear pair's torque on its legs (motor model)",
                                      "N m", 0.0, 1e3, lo_open=True, declared=False)
-    slide_torque_sigma: float = param(2.0, "1-sigma of a sliding pair's torque on its legs (motor model, hip "
+    slide_torque_sigma: float = param(2.06, "1-sigma of a sliding pair's torque on its legs (motor model, hip "
                                       "acceleration from period-mean encoder speeds)", "N m", 0.0, 1e3,
                                       lo_open=True, declared=False)
-    spring_sigma: float = param(1.9, "1-sigma of the stuck rear pair's spring and damper force (estimated "
+    spring_sigma: float = param(5.5, "1-sigma of the stuck rear pair's spring and damper force (estimated "
                                 "compression and its rate)", "N", 0.0, 1e3, lo_open=True, declared=False)
 
     def __post_init__(self):
@@ -112,7 +110,7 @@ class ForceSample:
     pitch: float                 # [rad] alpha
     acceleration: np.ndarray     # (3,) [m/s^2] body acceleration, world frame (REP-103), gravity removed
     gamma: np.ndarray            # (3,) [rad] toe angles
-    leg_torque: np.ndarray       # (3,) [N m] pair torque on the legs over the period (the motors' less the rotors')
+    leg_torque: np.ndarray       # (3,) [N m] pair torque on the legs over the period (motor less rotor and toe)
     in_contact: np.ndarray       # (3,) bool
     compression: np.ndarray      # (3,) [m]
     toe_speed: np.ndarray        # (3,) [m/s], + forward
@@ -216,13 +214,9 @@ class FrictionEstimator:
         sigma = {"z": cfg.vertical_sigma, "y": cfg.horizontal_sigma}
         measured = {"z": p.m * (a[2] + GRAVITY) - m_toe * a[2] * c.sum(),
                     "y": p.m * a[0] + m_toe * float(np.sum(np.where(c, a_toe - a[0], 0.0)))}
-        # the toes' point masses on the ground: what their weight and their acceleration along it take of
-        # the leg's torque, m_toe r x (a_toe - g), r from the hip to the toe mass at l - delta
-        reach = p.l - compression
-        toe_moment = m_toe * reach * (np.cos(s.gamma) * GRAVITY + np.sin(s.gamma) * a_toe)
         for i in np.flatnonzero(c):
             sigma[f"tau{i}"] = cfg.rear_torque_sigma if i == 0 else cfg.slide_torque_sigma
-            measured[f"tau{i}"] = -s.leg_torque[i] + toe_moment[i]
+            measured[f"tau{i}"] = -s.leg_torque[i]
         if rear == 0:
             sigma["spring"] = cfg.spring_sigma
             measured["spring"] = dyn.spring_force(p, compression[0]) + self._pair_damping * s.compression_rate[0]
@@ -337,7 +331,7 @@ def force_sample(robot: RobotParams, m: Measurement, before: Measurement, motor_
     """
     dt = m.t - before.t
     change6 = np.asarray(m.hip_speed, float) - np.asarray(before.hip_speed, float)
-    leg6 = np.asarray(motor_torque6, float) - rotor_armature(robot) * change6 / dt
+    leg6 = np.asarray(motor_torque6, float) - leg_inertia(robot) * change6 / dt
     gamma = kin.toe_angles(m.pitch, m.pair_angle())
     compression = np.asarray(m.compression, float)
     l_c = robot.l - robot.toe_radius - compression
