@@ -41,11 +41,12 @@ def row_errors(robot: RobotParams, surface: SurfaceParams, log: TrialLog) -> dic
     fit = FrictionEstimator(robot, surface)
     t = log.array("t")
     toe = log.array("toe_force")          # (n, 6, 2): normal, tangential (world x) per toe
+    tail_z, tail_x = log.array("tail_force"), log.array("tail_force_x")
     out: dict[str, list[float]] = defaultdict(list)
     for s in log.friction_samples:
         k = int(np.argmin(np.abs(t - s.t)))
         g_z, g_y = toe[k, :, 0].reshape(3, 2).sum(1), toe[k, :, 1].reshape(3, 2).sum(1)
-        errors = fit.row_errors(s, g_z, g_y, float(log.array("tail_force")[k]), float(log.array("tail_force_x")[k]))
+        errors = fit.row_errors(s, g_z, g_y, float(tail_z[k]), float(tail_x[k]))
         for row, e in errors.items():
             out[_kind(row)].append(e)
     return out
