@@ -2,8 +2,11 @@
 
 Each control period: the plant's sample -> attitude estimator -> contact
 detector -> start gate, state machine (+ thrust policy) -> duty mapper -> the
-plant, which applies the duty one period later (the real loop's actuation
-delay). The controller is wired by rhex_flip.control.controller, as in the
+plant, whose motor drivers (sim.duty_latch, as rhex_sim's) apply the duty one
+period later (the real loop's actuation delay). Faults are rhex_sim's fault.*
+parameters: plant faults wrap the simulator (sim.faults), message faults
+(sensor latency, lost IMU samples) hold samples back or drop them
+(sim.message_faults), as the node does in lockstep. The controller is wired by rhex_flip.control.controller, as in the
 thrust_optimizer node, so this is the fast way to study a controller, and the
 reference the ROS tests are compared with. It sits above both control/ and
 sim/ (docs/ARCHITECTURE.md): the plant knows nothing of the controller.
@@ -29,12 +32,28 @@ from rhex_flip.control.quaternion import rotate
 from rhex_flip.control.start_gate import StartGate, StartGateConfig
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import RobotParams, SurfaceParams
+from rhex_flip.sim.duty_latch import DutyLatch
+from rhex_flip.sim.faults import FaultySimulator, PlantFaults
+from rhex_flip.sim.message_faults import SensorMessageFaults
 from rhex_flip.sim.model_plant import ModelPlant
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
 
 
 CORE_TIMES = ("attitude estimator", "contact detector", "flip machine + policy", "duty mapper")
+MESSAGE_FAULTS = {"fault.sensor_latency": 0.0, "fault.imu_drop_rate": 0.0}   # rhex_sim's, off
+
+
+def split_faults(faults: dict | None) -> tuple[PlantFaults, float, float]:
+    """rhex_sim fault.* parameters (e.g. a sweep preset) -> (plant faults, sensor latency [s], IMU drop rate)."""
+    values = dict(faults or {})
+    message = {k: float(values.pop(k, v)) for k, v in MESSAGE_FAULTS.items()}
+    plant = {}
+    for name, value in values.items():
+        if not name.startswith(PlantFaults.PREFIX):
+            raise ValueError(f"fault parameter {name!r} must start with {PlantFaults.PREFIX!r}")
+        plant[name[len(PlantFaults.PREFIX):]] = tuple(value) if isinstance(value, (list, tuple)) else value
+    return PlantFaults.from_dict(plant), message["fault.sensor_latency"], message["fault.imu_drop_rate"]
 
 
 @dataclass
@@ -69,7 +88,8 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
              max_thrusts: int | None = None, settle_after_flip: float = 1.5,
              thrust_config: MaxThrustConfig = MaxThrustConfig(), contact_config: ContactConfig = ContactConfig(),
              sweep_config: SweepConfig | None = None, start_pose: Pose | None = None,
-             plant: str = "mujoco", gate_config: StartGateConfig = StartGateConfig()) -> TrialLog:
+             plant: str = "mujoco", gate_config: StartGateConfig = StartGateConfig(),
+             faults: dict | None = None) -> TrialLog:
     """One simulated self-righting attempt from rest upside down; returns the log.
 
     start_pose: where the robot starts before settling (default: the start
@@ -80,7 +100,13 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
     The run ends settle_after_flip after the machine finishes (FLIPPED or
     ABORTED), even past t_max, so that the landing is seen: success needs the
     robot upright (on its belly) at the end, as in the ROS trial.
+
+    faults: rhex_sim fault.* parameters (trial.sweep_scenarios.FAULTS), MuJoCo plant only. Their times are
+    sim time: a preset timed for the ROS trial's goal at 1 s wants rest_time 1.0.
     """
+    plant_faults, latency, drop_rate = split_faults(faults)
+    if plant != "mujoco" and (plant_faults != PlantFaults() or latency or drop_rate):
+        raise ValueError("faults act on the MuJoCo plant only")
     if plant == "model":
         # The paper's model simulation (Sec. VI-D): its rigid point-toe model as the plant, the same
         # controller cores on point toes, the stick read from the true toe velocity.
@@ -88,25 +114,44 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         sim = ModelPlant(robot, sim_params, surface, seed=seed)
     elif plant == "mujoco":
         sim = Simulator(robot, sim_params, surface, seed=seed)
+        if plant_faults != PlantFaults():
+            sim = FaultySimulator(sim, plant_faults)
     else:
         raise ValueError(f"plant {plant!r} must be 'mujoco' or 'model'")
     if start_pose is not None:
         sim.reset(start_pose)
-    dt = sim_params.control_period
     est = AttitudeEstimator(robot=robot)
     det = ToeContactDetector(robot, contact_config)
     machine = make_machine(robot, surface, controller, flip_config, sweep_config or SweepConfig(), thrust_config)
     gate = StartGate(robot, gate_config)
     mapper = DutyMapper(robot)
     log = TrialLog()
-    applied = np.zeros(6)
+    drivers = DutyLatch()
+    messages = SensorMessageFaults(latency, drop_rate, seed)
     z_rest = float(sim.sample().truth.position[2])
     started = False
     t_end = t_max
     finished = False
+    last_t = None   # the last sample the controller got
     clock = time.perf_counter
     while True:
-        s = sim.sample()
+        now = sim.sample()
+        messages.push(now.t, 0, now, None if messages.drop_imu() else now)
+        # an IMU sample starts the controller's cycle, as imu/data_raw does the node graph's
+        for _, _, s in messages.due(now.t):
+            if s is not None:
+                break
+        else:
+            s = None
+        if s is None:
+            sim.step(drivers.for_next_step(now.t))
+            if now.t >= t_end:
+                break
+            continue
+        # whole periods since the last IMU sample, as the nodes' integer-ns stamps give them
+        dt = sim_params.control_period * (max(1, round((s.t - last_t) / sim_params.control_period))
+                                          if last_t is not None else 1)
+        last_t = s.t
         t0 = clock()
         e = est.update(s.gyro, s.accel, dt, kin.pitch_from_legs(robot, s.hip_angle))
         t1 = clock()
@@ -124,10 +169,10 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         t3 = clock()
         out = machine.step(m)
         t4 = clock()
-        mapper.set_torque(out.motor_torque, s.t)
-        mapper.set_hip_speeds(s.hip_velocity, s.t)
-        mapper.set_battery(s.battery_voltage, s.t)
-        duty = mapper.duty(s.t)
+        mapper.set_torque(out.motor_torque, now.t)
+        mapper.set_hip_speeds(s.hip_velocity, now.t)
+        mapper.set_battery(s.battery_voltage, now.t)
+        duty = mapper.duty(now.t)
         t5 = clock()
         g = s.truth
         th = out.thrust
@@ -157,12 +202,12 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
             t_end = s.t + settle_after_flip
             if machine.phase == Phase.FLIPPED:
                 log.flip_time = s.t - rest_time
-        if s.t >= t_end:
+        if now.t >= t_end:
             break
-        sim.step(applied)      # the duty computed from the previous sample acts now
-        applied = duty
+        drivers.receive(duty, now.t)
+        sim.step(drivers.for_next_step(now.t))   # the duty computed from the previous sample acts now
     log.flipped = machine.phase == Phase.FLIPPED
-    log.end_pitch = float(s.truth.alpha)
+    log.end_pitch = float(now.truth.alpha)
     log.upright = abs(log.end_pitch) > math.pi - suite.UPRIGHT_TOLERANCE
     # The model plant stops at the tip-over (its landing is not the paper's model): FLIPPED is the flip.
     log.success = log.flipped and (log.upright or plant == "model")

@@ -56,6 +56,8 @@ HIP_JOINTS = tuple(f"hip_{n}" for n in HIP_NAMES)
 
 # [rad] a trial ends upright (on its belly) when the true |pitch| is within this of pi.
 UPRIGHT_TOLERANCE = 0.5
+# [s] sim time at rest before a trial's goal (ROS trials; closed-loop fault trials), when timed faults strike
+GOAL_TIME = 1.0
 
 # Each executable: name -> module:function (setup.py installs them under lib/rhex_flip/).
 EXECUTABLES = {

@@ -190,3 +190,87 @@ def test_carpet_flips_on_a_21_volt_battery(tmp_path):
                                    after_flip=0.3, overrides={"rhex_sim": dict(FAULTS["battery_21V"])}))
             for seed in (1, 2)]
     assert all(s.success for s in runs), [s.message for s in runs]
+
+
+# -- the same faults in the closed loop (rhex_flip.closed_loop.run_flip, flip_sweep --trial closed-loop) --------
+class _RecordingSimulator(Simulator):
+    """The simulator, noting the duty each step holds and when the step starts."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.steps = {}
+
+    def step(self, duty6, dt=None):
+        self.steps[round(self.time / self.sim_params.control_period)] = np.asarray(duty6, dtype=float).copy()
+        super().step(duty6, dt)
+
+
+def _closed_loop(monkeypatch, faults, seed=1, surface="linoleum"):
+    from rhex_flip import closed_loop
+    made = []
+
+    def make(*args, **kwargs):
+        made.append(_RecordingSimulator(*args, **kwargs))
+        return made[-1]
+    monkeypatch.setattr(closed_loop, "Simulator", make)
+    log = closed_loop.run_flip(ROBOT, load_surface(surface), load_sim_params(), seed=seed, t_max=2.0,
+                               settle_after_flip=0.2, rest_time=1.0, faults=faults)
+    return log, made[0].steps
+
+
+@pytest.mark.parametrize("latency, periods", [(0.0, 0), (0.005, 3)])
+def test_closed_loop_latency_holds_each_sample_back_and_its_duty_acts_a_period_after_it_arrives(
+        monkeypatch, latency, periods):
+    """5 ms rounds up to 3 periods, as rhex_sim's delay line does: the duty computed from the sample taken at
+    step k acts in step k + 3 + 1."""
+    log, steps = _closed_loop(monkeypatch, {"fault.sensor_latency": latency})
+    period = load_sim_params().control_period
+    k = np.round(log.array("t") / period).astype(int)
+    duty = log.array("duty")
+    moving = np.flatnonzero(np.abs(duty).max(axis=1) > 0)
+    assert len(moving) > 200 and log.flipped
+    answered = [i for i in moving if k[i] + periods + 1 in steps]   # the last few: the run ended first
+    assert len(answered) >= len(moving) - periods - 2
+    for i in answered:
+        np.testing.assert_array_equal(steps[k[i] + periods + 1], duty[i])
+    assert k[0] == 0 and np.diff(k).max() == 1   # every sample reaches the controller
+
+
+def test_closed_loop_drops_imu_samples_from_rhex_sims_seeded_stream(monkeypatch):
+    from rhex_flip.sim.message_faults import SensorMessageFaults
+    log, steps = _closed_loop(monkeypatch, FAULTS["imu_drop_10"], seed=4)
+    period = load_sim_params().control_period
+    seen = set(np.round(log.array("t") / period).astype(int).tolist())
+    stream = SensorMessageFaults(0.0, 0.10, seed=4)
+    dropped = {k for k in range(max(seen) + 1) if stream.drop_imu()}
+    assert 0.07 < len(dropped) / (max(seen) + 1) < 0.13
+    assert seen == set(range(max(seen) + 1)) - dropped
+    # no answer comes for a lost sample: over its period the drivers hold the duty of the one before
+    held = [k for k in sorted(dropped) if k - 1 not in dropped and k in steps]
+    assert len(held) > 20
+    for k in held:
+        np.testing.assert_array_equal(steps[k], steps[k - 1])
+    assert log.flipped
+
+
+def test_closed_loop_plant_faults_strike_at_their_time(monkeypatch):
+    log, _ = _closed_loop(monkeypatch, FAULTS["battery_21V"])
+    t, battery = log.array("t"), log.array("battery")
+    assert battery[t < 0.99].min() > 23.0 and battery[(t > 1.01) & (t < 1.05)].max() < 21.5
+
+
+def test_closed_loop_faults_are_checked():
+    from rhex_flip.closed_loop import run_flip
+    with pytest.raises(ParameterError, match="fault.friction_scal"):
+        run_flip(ROBOT, SURFACE, load_sim_params(), faults={"fault.friction_scal": 0.5})
+    with pytest.raises(ValueError, match="MuJoCo plant only"):
+        run_flip(ROBOT, SURFACE, load_sim_params(), plant="model", faults=FAULTS["latency_5ms"])
+
+
+def test_a_closed_loop_sweep_trial_applies_its_fault():
+    """flip_sweep --trial closed-loop --faults: each fault row runs its fault (it once ran the nominal plant)."""
+    from rhex_flip.trial.sweep import closed_loop_trial
+    rows = {f: closed_loop_trial("linoleum", "model_based", 1, "mujoco", None, 4.0, (), f)
+            for f in ("", "latency_5ms")}
+    assert all(r["success"] for r in rows.values())
+    assert rows[""]["flip_time"] != rows["latency_5ms"]["flip_time"]

@@ -59,7 +59,7 @@ class TrialOptions:
     autonomous: bool = False             # send no goal: thrust_optimizer's auto_right starts the flip itself
     realtime_priority: int = 0           # SCHED_FIFO priority of the node processes (0: the default scheduler);
     #   in one process: of the trial's own process, its client and recorder included
-    rest_before_goal: float = 1.0        # [s] sim time at rest before the goal is sent
+    rest_before_goal: float = suite.GOAL_TIME   # [s] sim time at rest before the goal is sent
     sim_timeout: float = 12.0            # [s] of sim time after the goal before giving up
     wall_timeout: float = 300.0          # [s] of wall time for the whole trial
     after_flip: float = 1.5              # [s] keep recording after the result (the landing)

@@ -10,7 +10,8 @@ single_process=True), each worker on its own ROS 2 domain (worker i prefers
 trial.domains; discovery on localhost only) set before rclpy is imported. A
 closed-loop trial (--trial closed-loop; always on the model plant, whose
 stick the paper reads from the true toe velocity) runs the same controller
-cores without ROS (rhex_flip.closed_loop.run_flip). Either is deterministic
+cores without ROS (rhex_flip.closed_loop.run_flip; fault presets act there
+as in rhex_sim, lockstep). Either is deterministic
 in its seed. Ctrl-C or SIGTERM stops the sweep: each worker stops its running
 trial (its bag closed), and the table of the ended trials is written.
 
@@ -35,6 +36,7 @@ import threading
 import time
 from pathlib import Path
 
+from rhex_flip import suite
 from rhex_flip.model.params import ParameterError, load_surface
 from rhex_flip.trial import domains, param_overrides, random_plants
 from rhex_flip.trial.sweep_scenarios import DEFAULT_SCENARIOS, FAULTS, PLANTS, Scenario
@@ -47,15 +49,19 @@ STOP_GRACE = 30.0   # [s] for the workers to stop their trials and close their b
 
 # -- worker processes ---------------------------------------------------------------------------------
 def closed_loop_trial(surface: str, controller: str, seed: int, plant: str, sim_params: str | None,
-                      sim_timeout: float | None, params=()) -> dict:
-    """One trial of the controller cores against a plant without ROS; the record's fields as run_trial's."""
+                      sim_timeout: float | None, params=(), fault: str = "") -> dict:
+    """One trial of the controller cores against a plant without ROS; the record's fields as run_trial's.
+    With a fault preset the attempt starts when the ROS trial's goal goes (suite.GOAL_TIME), the time the
+    presets' faults strike."""
     from rhex_flip.model.params import load_robot
     from rhex_flip.closed_loop import run_flip
     from rhex_flip.sim.sim_params import load_sim_params
     from rhex_flip.trial import metrics
     robot, t0 = load_robot(), time.monotonic()
+    timing = {"faults": FAULTS[fault], "rest_time": suite.GOAL_TIME} if fault else {}
     log = run_flip(robot, load_surface(surface), load_sim_params(sim_params), controller=controller, seed=seed,
-                   t_max=1.0 + (sim_timeout or 12.0), plant=plant, **param_overrides.closed_loop_kwargs(params))
+                   t_max=1.0 + (sim_timeout or 12.0), plant=plant, **timing,
+                   **param_overrides.closed_loop_kwargs(params))
     return {**metrics.log_figures(robot, log), "wall_time": time.monotonic() - t0}
 
 
@@ -131,7 +137,7 @@ def run_task(task: tuple, worker: int, domain_id: int, keep_bags: bool, sim_time
             record["plant_draw"], trial_sim_params = random_plant_file(surface, seed, sim_params, bag)
         if kind == "closed-loop":
             record.update(closed_loop_trial(surface, controller, seed, plant, trial_sim_params, sim_timeout,
-                                            params))
+                                            params, fault))
         else:
             overrides = param_overrides.ros_overrides(params)
             if fault:

@@ -19,7 +19,7 @@ DEFAULT_SCENARIOS = ("linoleum", "carpet", "asphalt", "packed_dirt", "thin_grass
 
 
 # Fault presets: rhex_sim parameters (rhex_flip.nodes.rhex_sim, rhex_flip.sim.faults). The goal goes at
-# t = 1 s (TrialOptions.rest_before_goal): time-triggered faults strike then, mid-attempt for the controller.
+# t = 1 s (suite.GOAL_TIME): time-triggered faults strike then, mid-attempt for the controller.
 FAULTS = {
     "imu_drop_10": {"fault.imu_drop_rate": 0.10},
     "latency_5ms": {"fault.sensor_latency": 0.005},
