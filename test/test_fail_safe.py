@@ -85,6 +85,47 @@ def test_kill_option_is_validated(text, why):
         KillPlan.parse(text)
 
 
+def test_a_restarted_node_that_stays_deaf_is_restarted_again_then_left(monkeypatch):
+    """FastDDS#5469: a participant started in place of a SIGKILLed one can publish yet receive nothing. The
+    trial's supervisor restarts a node that has not answered REJOIN_RETRY after its start, MAX_RESTARTS
+    starts in all, and stops once the graph answers."""
+    from types import SimpleNamespace
+    from rhex_flip.control.flip_machine import Phase
+    from rhex_flip.trial import kill_plan
+    events, clock = [], [0.0]
+    monkeypatch.setattr(kill_plan, "kill_process", lambda proc: events.append(("kill", proc)))
+    monkeypatch.setattr(kill_plan, "start_process", lambda name, *a, **k: events.append(("start", name)) or name)
+    monkeypatch.setattr(kill_plan.time, "monotonic", lambda: clock[0])
+    killer = kill_plan.Killer(KillPlan.parse("thrust_optimizer@THRUST_I+0.5"), {"thrust_optimizer": "p0"},
+                              {"thrust_optimizer": ["cmd"]}, Path("/nonexistent"))
+    client = SimpleNamespace(phase=Phase.THRUST_I, t=1.0, t_answered=1.0)
+
+    def at(wall, t, answered=None):
+        clock[0], client.t = wall, t
+        client.t_answered = client.t_answered if answered is None else answered
+        killer.poll(client)
+    at(0.0, 1.0)                      # killed
+    at(1.0, 1.6)                      # restarted 0.6 s of sim time later
+    assert events == [("kill", "p0"), ("start", "thrust_optimizer")] and killer.restarts == 1
+    at(1.0 + kill_plan.REJOIN_RETRY - 0.1, 3.0)   # not yet
+    assert killer.restarts == 1
+    at(1.0 + kill_plan.REJOIN_RETRY + 0.1, 3.1)   # deaf: once more
+    assert killer.restarts == 2 and events[-2:] == [("kill", "thrust_optimizer"), ("start", "thrust_optimizer")]
+    assert killer.t_restart == 3.1
+    at(20.0, 3.5, answered=3.4)       # the second start answers: it stays
+    assert killer.rejoin_wall == pytest.approx(19.0)
+    at(100.0, 9.0)
+    assert killer.restarts == 2 and killer.record()["restarts"] == 2
+    # one that never answers gets MAX_RESTARTS starts, then the trial's rejoin_timeout ends it
+    killer = kill_plan.Killer(KillPlan.parse("thrust_optimizer@THRUST_I+0.5"), {"thrust_optimizer": "p0"},
+                              {"thrust_optimizer": ["cmd"]}, Path("/nonexistent"))
+    client.t_answered = 1.0
+    at(0.0, 1.0)
+    for k in range(20):
+        at(1.0 + k * kill_plan.REJOIN_RETRY, 1.6 + k)
+    assert killer.restarts == kill_plan.MAX_RESTARTS and killer.rejoin_wall is None
+
+
 @pytest.mark.parametrize("layout", [dict(single_process=True), dict(composed=True)], ids=["single", "composed"])
 def test_kill_needs_a_process_per_node(tmp_path, layout):
     with pytest.raises(TrialError, match="a process per node"):

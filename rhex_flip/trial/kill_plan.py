@@ -16,8 +16,14 @@ from rhex_flip.trial.processes import TrialError, check_alive, kill_process, sta
 # A SIGKILLed participant can leave FastDDS 2.14's shared-memory transport unable to deliver to the
 # participant that replaces it, or to its peers (eProsima/Fast-DDS#5469, open): a graph whose nodes are
 # killed and restarted talks over UDP on localhost alone. Seen once in CI (the restarted
-# thrust_optimizer never answered); see README "Fail-safe behaviour".
+# thrust_optimizer never answered); see README "Fail-safe behaviour". Seen again over UDP alone
+# (2026-12-21, CI): the restarted node published (its diagnostics reached the recorder) but received
+# nothing, not even /clock, for 60 s. A supervisor's answer is to restart it once more: a restarted
+# node that has not answered REJOIN_RETRY after its start is killed and started again, up to
+# MAX_RESTARTS times.
 CRASH_SAFE_TRANSPORT = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+REJOIN_RETRY = 15.0   # [s] of wall time; a restart answered in 1.5-3.8 s here (TrialSummary.kill rejoin_wall)
+MAX_RESTARTS = 3
 
 
 @dataclass
@@ -58,7 +64,10 @@ class Killer:
                  env: dict[str, str] | None = None):
         self.plan, self.procs, self.commands, self.log_dir, self.env = plan, procs, commands, log_dir, env
         self.t_kill = self.t_restart = None
-        self.wall_restart = None  # time.monotonic() of the restart
+        self.wall_restart = None        # time.monotonic() of the latest restart
+        self.wall_first_restart = None  # ... and of the first
+        self.restarts = 0
+        self.rejoin_wall = None         # [s] of wall time from the first restart to the first answer after it
 
     @property
     def down(self) -> bool:
@@ -68,7 +77,8 @@ class Killer:
         check_alive({n: p for n, p in self.procs.items() if not (self.down and n == self.plan.node)})
 
     def poll(self, client) -> None:
-        """Kill or restart now if the plan says so; client: its phase and sim time t."""
+        """Kill or restart now if the plan says so; client: its phase, sim time t and t_answered (the newest
+        sample the graph answered)."""
         plan = self.plan
         if plan is None:
             return
@@ -76,13 +86,26 @@ class Killer:
             kill_process(self.procs[plan.node])
             self.t_kill = client.t
         elif self.down and plan.restart_delay is not None and client.t >= self.t_kill + plan.restart_delay:
-            self.procs[plan.node] = start_process(plan.node, self.commands[plan.node], self.log_dir, append=True,
-                                                  env=self.env)
-            self.t_restart, self.wall_restart = client.t, time.monotonic()
+            self._start(client)
+        elif self.t_restart is not None and self.rejoin_wall is None:
+            now = time.monotonic()
+            if client.t_answered > self.t_restart:
+                self.rejoin_wall = now - self.wall_first_restart
+            elif now - self.wall_restart > REJOIN_RETRY and self.restarts < MAX_RESTARTS:
+                kill_process(self.procs[plan.node])   # deaf (see CRASH_SAFE_TRANSPORT): once more
+                self._start(client)
+
+    def _start(self, client) -> None:
+        self.procs[self.plan.node] = start_process(self.plan.node, self.commands[self.plan.node], self.log_dir,
+                                                   append=True, env=self.env)
+        self.t_restart, self.wall_restart = client.t, time.monotonic()
+        self.wall_first_restart = self.wall_first_restart or self.wall_restart
+        self.restarts += 1
 
     def record(self) -> dict | None:
         """TrialSummary.kill: what was planned and when it happened."""
         if self.plan is None:
             return None
         return dict(node=self.plan.node, phase=self.plan.phase.name, restart_delay=self.plan.restart_delay,
-                    t_kill=self.t_kill, t_restart=self.t_restart)
+                    t_kill=self.t_kill, t_restart=self.t_restart, restarts=self.restarts,
+                    rejoin_wall=self.rejoin_wall)

@@ -99,7 +99,8 @@ class TrialSummary:
     max_pitch_error: float | None = None
     sim_time: float = 0.0
     wall_time: float = 0.0
-    kill: dict | None = None             # node, phase, t_kill, t_restart (sim time), when TrialOptions.kill
+    kill: dict | None = None             # node, phase, t_kill, t_restart (sim time, the latest start), restarts
+    #                                      (starts after the kill), rejoin_wall [s], when TrialOptions.kill
     truth_coverage: float | None = None  # share of the attempt's samples behind the (truth) figures: in lockstep
     #   1; in real time a starved client misses some, and below metrics.MIN_COVERAGE the figures are None
     mu_t_estimate: float | None = None   # the online toe friction fit at the end (thrust_optimizer estimate_friction)
@@ -568,9 +569,10 @@ class _Goal:
         if killer.plan.restart_delay is None:
             return _Finished() if client.t - killer.t_kill > opts.after_kill else _WAIT
         if killer.down or client.t_answered <= killer.t_restart:
-            if not killer.down and time.monotonic() - killer.wall_restart > opts.rejoin_timeout:
+            if not killer.down and time.monotonic() - killer.wall_first_restart > opts.rejoin_timeout:
                 raise TrialError(f"the restarted thrust_optimizer did not answer within {opts.rejoin_timeout:g} s "
-                                 f"of wall time: restarted at t = {killer.t_restart:.3f} s, samples seen up to "
+                                 f"of wall time ({killer.restarts} start(s)): restarted at t = "
+                                 f"{killer.t_restart:.3f} s, samples seen up to "
                                  f"{client.t:.3f} s, answered up to {client.t_answered:.3f} s "
                                  "(node logs: logs/ in the bag folder)")
             return _WAIT
