@@ -1,7 +1,7 @@
 """A node's diagnostics: WARN for a period with an error, OK again after a clean one; counters kept."""
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from rhex_flip.nodes.base import Diagnostics
+from rhex_flip.nodes.base import NO_INPUT, Diagnostics
 
 
 class _Node:
@@ -47,6 +47,7 @@ def _status(node):
 def test_a_start_up_error_does_not_latch_the_level():
     node = _Node()
     diag = Diagnostics(node, "test")
+    diag.tick()
     assert _status(node)[:2] == (DiagnosticStatus.OK, "ok")
     diag.error("non-finite attitude: zero torque", "rejected_nonfinite")
     level, message, values = _status(node)
@@ -56,7 +57,19 @@ def test_a_start_up_error_does_not_latch_the_level():
     level, message, values = _status(node)
     assert level == DiagnosticStatus.WARN                   # errors besides its work
     assert values["rejected_nonfinite"] == "2"
+    diag.tick()
     level, message, values = _status(node)          # a clean period: OK again, the history kept
     assert (level, message) == (DiagnosticStatus.OK, "ok")
     assert values["rejected_nonfinite"] == "2" and values["last_error"] == "non-finite attitude: zero torque"
     assert float(values["last_error_age_s"]) >= 0.0
+
+
+def test_a_node_that_handles_no_sample_is_not_ok():
+    """A restarted participant can publish yet receive nothing (FastDDS#5469, trial.kill_plan): its
+    diagnostics say so instead of "ok"; once samples come it is OK again."""
+    node = _Node()
+    diag = Diagnostics(node, "test")
+    assert _status(node)[:2] == (DiagnosticStatus.WARN, NO_INPUT)
+    assert _status(node)[2]["rate_hz"] == "0.0"
+    diag.tick()
+    assert _status(node)[:2] == (DiagnosticStatus.OK, "ok")

@@ -1,4 +1,6 @@
 """A clock that jumps (a future stamp, a restarted replay) costs a few samples, not the node."""
+import time
+
 from sensor_msgs.msg import Imu, JointState
 
 from rhex_flip.nodes.attitude_estimator import AttitudeEstimatorNode
@@ -91,4 +93,9 @@ def test_the_installed_estimator_skips_a_future_stamp_and_its_diagnostics_return
         assert all(before[1:]) and not stray and all(after), (before, stray, after)   # answered again at once
         k_warn = len(levels)
         assert spin_until(ex, lambda: any(lv != DiagnosticStatus.OK for lv, _ in levels[:k_warn + 2]), 5.0)
-        assert spin_until(ex, lambda: levels and levels[-1][0] == DiagnosticStatus.OK, 5.0), levels[-3:]
+        # OK again once a period passes clean, with samples (a period without any is no input: WARN)
+        k, deadline = 40, time.monotonic() + 5.0
+        while not (levels and levels[-1][0] == DiagnosticStatus.OK) and time.monotonic() < deadline:
+            feed(t + 0.002 * k)
+            k += 1
+        assert levels and levels[-1][0] == DiagnosticStatus.OK, levels[-3:]

@@ -248,6 +248,9 @@ def declare_sync_timeout(node: Node) -> int:
     return declare_config(node, SyncSettings, apply=apply, takes_effect="applies at once").sync_timeout_ns
 
 
+NO_INPUT = "no input: no sample handled this period"
+
+
 class Diagnostics:
     """Publishes one DiagnosticStatus on /diagnostics at 1 Hz of wall time: rate, counters, last error.
 
@@ -256,7 +259,9 @@ class Diagnostics:
 
     The level says how the node did in the period just past: ERROR when it
     had errors and did nothing else (it drops everything), WARN with the
-    period's last error when it had one, OK again once a period passes clean.
+    period's last error when it had one or when it handled no sample at all
+    (NO_INPUT: a paused lockstep simulation, or inputs that stopped or never
+    came), OK again once a period passes clean with samples.
     Counters and the last error (with its age) stay in the values.
     """
 
@@ -302,10 +307,15 @@ class Diagnostics:
         rate = ticks / max(now - self._t0, 1e-9)
         self._ticks, self._t0 = 0, now
         st = DiagnosticStatus(name=self._name, hardware_id="rhex15")
-        # ERROR: errors and nothing done (the node drops everything); WARN: errors besides its work
-        st.level = (DiagnosticStatus.OK if not self._period_error else
-                    DiagnosticStatus.ERROR if ticks == 0 else DiagnosticStatus.WARN)
-        st.message = self._period_error or "ok"
+        # ERROR: errors and nothing done (the node drops everything); WARN: errors besides its work, or no
+        # sample handled at all (its inputs stopped or never came: a node that hears nothing is not "ok")
+        if self._period_error:
+            st.level = DiagnosticStatus.ERROR if ticks == 0 else DiagnosticStatus.WARN
+            st.message = self._period_error
+        elif ticks == 0:
+            st.level, st.message = DiagnosticStatus.WARN, NO_INPUT
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "ok"
         self._period_error = ""
         st.values = [KeyValue(key="rate_hz", value=f"{rate:.1f}")]
         if self.last_error:
