@@ -6,9 +6,10 @@ plant, whose motor drivers (sim.duty_latch, as rhex_sim's) apply the duty one
 period later (the real loop's actuation delay). Faults are rhex_sim's fault.*
 parameters: plant faults wrap the simulator (sim.faults), message faults
 (sensor latency, lost IMU samples) hold samples back or drop them
-(sim.message_faults), as the node does in lockstep. The controller is wired by rhex_flip.control.controller, as in the
-thrust_optimizer node, so this is the fast way to study a controller, and the
-reference the ROS tests are compared with. It sits above both control/ and
+(sim.message_faults), as the node does in lockstep. The controller is wired
+by rhex_flip.control.controller, as in the thrust_optimizer node, so this is
+the fast way to study a controller, and the reference the ROS tests are
+compared with. It sits above both control/ and
 sim/ (docs/ARCHITECTURE.md): the plant knows nothing of the controller.
 """
 from __future__ import annotations
@@ -138,15 +139,11 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         now = sim.sample()
         messages.push(now.t, 0, now, None if messages.drop_imu() else now)
         # an IMU sample starts the controller's cycle, as imu/data_raw does the node graph's
-        for _, _, s in messages.due(now.t):
-            if s is not None:
-                break
-        else:
-            s = None
-        if s is None:
-            sim.step(drivers.for_next_step(now.t))
+        s = next((imu for _, _, imu in messages.due(now.t) if imu is not None), None)
+        if s is None:   # none this period (held back, or lost): the drivers hold the last duty
             if now.t >= t_end:
                 break
+            sim.step(drivers.for_next_step(now.t))
             continue
         # whole periods since the last IMU sample, as the nodes' integer-ns stamps give them
         dt = sim_params.control_period * (max(1, round((s.t - last_t) / sim_params.control_period))

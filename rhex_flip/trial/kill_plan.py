@@ -73,6 +73,11 @@ class Killer:
     def down(self) -> bool:
         return self.t_kill is not None and self.t_restart is None
 
+    @property
+    def rejoined(self) -> bool:
+        """The restarted node's graph has answered a sample taken after its (latest) start."""
+        return self.rejoin_wall is not None
+
     def check_alive(self):
         check_alive({n: p for n, p in self.procs.items() if not (self.down and n == self.plan.node)})
 
@@ -87,7 +92,7 @@ class Killer:
             self.t_kill = client.t
         elif self.down and plan.restart_delay is not None and client.t >= self.t_kill + plan.restart_delay:
             self._start(client)
-        elif self.t_restart is not None and self.rejoin_wall is None:
+        elif self.t_restart is not None and not self.rejoined:
             now = time.monotonic()
             if client.t_answered > self.t_restart:
                 self.rejoin_wall = now - self.wall_first_restart

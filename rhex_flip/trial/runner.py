@@ -568,7 +568,7 @@ class _Goal:
         client, killer, opts = self.client, self.killer, self.opts
         if killer.plan.restart_delay is None:
             return _Finished() if client.t - killer.t_kill > opts.after_kill else _WAIT
-        if killer.down or client.t_answered <= killer.t_restart:
+        if not killer.rejoined:   # down, or restarted and not yet answering
             if not killer.down and time.monotonic() - killer.wall_first_restart > opts.rejoin_timeout:
                 raise TrialError(f"the restarted thrust_optimizer did not answer within {opts.rejoin_timeout:g} s "
                                  f"of wall time ({killer.restarts} start(s)): restarted at t = "
