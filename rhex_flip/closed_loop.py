@@ -110,8 +110,10 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         raise ValueError("faults act on the MuJoCo plant only")
     if plant == "model":
         # The paper's model simulation (Sec. VI-D): its rigid point-toe model as the plant, the same
-        # controller cores on point toes, the stick read from the true toe velocity.
+        # controller cores on point toes, the stick read from the true toe velocity, and the paper's state
+        # machine: the plant's tail cannot lift, so there is no tail constraint for a retry to spend.
         robot = dataclasses.replace(robot, toe_radius=0.0)
+        flip_config = dataclasses.replace(flip_config, tail_free_retry=False)
         sim = ModelPlant(robot, sim_params, surface, seed=seed)
     elif plant == "mujoco":
         sim = Simulator(robot, sim_params, surface, seed=seed)
@@ -158,7 +160,7 @@ def run_flip(robot: RobotParams, surface: SurfaceParams, sim_params: SimParams, 
         stuck = bool(s.truth.pair_stuck[0]) if plant == "model" else c.rear_toe_stuck
         m = Measurement(s.t, e.pitch, e.pitch_rate, e.pitch_acceleration, s.hip_angle, s.hip_velocity,
                         s.battery_voltage, c.in_contact, stuck, c.compression, e.acceleration, c.toe_speed,
-                        c.toe_speed_sigma, e.velocity, e.velocity_sigma)
+                        c.toe_speed_sigma, e.velocity, e.velocity_sigma, e.at_rest)
         gate.update(s.t, e.pitch, e.pitch_rate, rotate(e.q, (0.0, 0.0, 1.0))[2], dt)
         if not started and s.t >= rest_time and not gate.refusal():
             machine.start(s.t, max_thrusts)

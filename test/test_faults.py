@@ -178,18 +178,15 @@ def test_carpet_flips_with_a_tenth_of_the_imu_samples_lost(tmp_path, seed):
     assert err <= 3.0 * est.velocity_sigma, (err, est.velocity_sigma)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured (flip_sweep --seeds 20, carpet+battery_21V): 0/20 flip; apex 0.74-0.78 rad (13.0-13.5 J) on "
-    "the first thrust, 0.70-0.82 rad on the next (2-4 thrusts): the pumping does not raise it. With the tail held "
-    "down, the rear pair alone may push only 3-4 N m while its toe slides (more would unload the tail, 0.06 m "
-    "behind its hip) and its stall torque once stuck (9.4 N m at 21 V, 10.5 at 23.5 V) cannot lift the body "
-    "past ~0.8 rad. Before the contact-state work the same fault flipped, with the tail ~8 cm up"))
 def test_carpet_flips_on_a_21_volt_battery(tmp_path):
-    """Reliability target: the battery sagging from 23.5 to 21 V at the goal still flips carpet."""
+    """Reliability target: the battery sagging from 23.5 to 21 V at the goal still flips carpet. The tail-down
+    thrusts cannot (closed loop 0/20: apex 0.67-0.85 rad, the pumping at its fixed point; docs/MEASUREMENTS.md,
+    "Where pumping stops"); the tail-free retry from rest does, with the tail lifted."""
     runs = [run_trial(TrialOptions(surface="carpet", seed=seed, single_process=True, bag=str(tmp_path / f"s{seed}"),
                                    after_flip=0.3, overrides={"rhex_sim": dict(FAULTS["battery_21V"])}))
             for seed in (1, 2)]
-    assert all(s.success for s in runs), [s.message for s in runs]
+    assert all(s.success and s.thrusts >= 2 for s in runs), [(s.message, s.thrusts) for s in runs]
+    assert all(s.tail_lift_max > 0.010 for s in runs), [s.tail_lift_max for s in runs]   # the retry's, not hidden
 
 
 # -- the same faults in the closed loop (rhex_flip.closed_loop.run_flip, flip_sweep --trial closed-loop) --------

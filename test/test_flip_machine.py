@@ -13,11 +13,13 @@ S = load_surface("linoleum")
 
 
 class FakePolicy:
-    def __init__(self, torque=(-6.0, -6.0, -6.0), ok=True):
+    def __init__(self, torque=(-6.0, -6.0, -6.0), ok=True, tail_constrained=False):
         self.torque, self.ok, self.begun, self.phases = np.asarray(torque, float), ok, [], []
+        self.tail_constrained, self.tail_free = tail_constrained, []
 
-    def begin(self, m, phase):
+    def begin(self, m, phase, tail_free=False):
         self.begun.append(phase)
+        self.tail_free.append(tail_free)
 
     def thrust(self, m, active, phase):
         self.phases.append(phase)
@@ -218,6 +220,72 @@ def test_abort_when_apex_does_not_grow():
     fm.a.last_apex = 0.65
     _bounce(fm, t, 0.6)
     assert fm.phase == Phase.ABORTED and "not above" in fm.result().message
+
+
+def _to_retry(fm, t, apex=0.6):
+    """A thrust whose apex does not rise: the machine decides the retry and falls to the collision."""
+    fm.a.last_apex = apex + 0.05
+    t = _bounce(fm, t, apex)
+    assert fm.phase == Phase.DESCENT and "retrying from rest with the tail free" in fm.result().message
+    fm.step(meas(t := t + 0.002, fm.impact_pitch, -3.0, acc=50.0, contact=(False, False, True)))
+    assert fm.phase == Phase.POSE_I
+    return t
+
+
+def test_a_stalled_pumping_retries_once_from_rest_with_the_tail_free():
+    """Pumping that no longer raises the apex: fall back, lie flat (Pose I), settle, then one more thrust from
+    rest that the policy begins tail_free; when that one does not flip either, the attempt ends."""
+    pol = FakePolicy(tail_constrained=True)
+    fm = started(pol, FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    t = _to_retry(fm, t)
+    phi = np.repeat(fm.a.pose_i, 2)
+    for _ in range(50):                              # legs at Pose I, the body still bouncing: no thrust
+        fm.step(meas(t := t + 0.002, 0.1, 1.0, phi=phi))
+        assert fm.phase == Phase.POSE_I
+    rest = t + 0.002
+    while fm.phase == Phase.POSE_I:
+        fm.step(meas(t := t + 0.002, 0.0, 0.0, phi=phi))
+    assert fm.phase == Phase.POSE_II and t - rest == pytest.approx(fm.cfg.settle_time, abs=0.0021)
+    while fm.phase == Phase.POSE_II:
+        out = fm.step(meas(t := t + 0.002, phi=phi))
+    assert fm.phase == Phase.THRUST_I and out.thrust_count == 2 and pol.tail_free == [False, True]
+    _bounce(fm, t, 1.0)
+    assert fm.phase == Phase.ABORTED and "tail-free retry did not flip" in fm.result().message
+
+
+def test_the_retry_also_follows_the_last_allowed_thrust():
+    fm = started(FakePolicy(tail_constrained=True), FlipConfig(max_thrusts=1))
+    _, t = to_thrust(fm)
+    t = _bounce(fm, t, 0.6)
+    assert fm.phase == Phase.DESCENT and "max 1" in fm.result().message and fm.a.retry == 1
+
+
+def test_no_retry_without_a_tail_constraint_to_spend_or_when_switched_off():
+    for pol, cfg in ((FakePolicy(), FlipConfig(max_thrusts=5)),
+                     (FakePolicy(tail_constrained=True), FlipConfig(max_thrusts=5, tail_free_retry=False))):
+        fm = started(pol, cfg)
+        _, t = to_thrust(fm)
+        fm.a.last_apex = 0.65
+        _bounce(fm, t, 0.6)
+        assert fm.phase == Phase.ABORTED and "not above" in fm.result().message
+
+
+def test_the_tail_free_thrust_ends_on_a_fall_as_long_as_a_stall():
+    """With the tail free the rear legs raise the body while its pitch sags: a sag of fall_time goes on."""
+    pol = FakePolicy(tail_constrained=True)
+    fm = started(pol, FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    t = _to_retry(fm, t)
+    phi = np.repeat(fm.a.pose_i, 2)
+    while fm.phase in (Phase.POSE_I, Phase.POSE_II):
+        fm.step(meas(t := t + 0.002, 0.0, 0.0, phi=phi))
+    for _ in range(60):                             # 0.12 s of thrust
+        fm.step(meas(t := t + 0.002, 0.3, 2.0, contact=(True, False, False)))
+    t_fall = t + 0.002
+    while fm.phase == Phase.THRUST_II:
+        fm.step(meas(t := t + 0.002, 0.6, -0.3, contact=(True, False, False)))
+    assert fm.cfg.stall_time > fm.cfg.fall_time and t - t_fall == pytest.approx(fm.cfg.stall_time, abs=0.0021)
 
 
 def test_abort_on_stale_measurement():

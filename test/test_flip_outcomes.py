@@ -7,6 +7,7 @@ failures (raises=AssertionError) that measure what their name says, with the
 measured gap as the reason, so a fix shows up as an XPASS failure to be
 un-marked. Figures over seeds 1-20 are in docs/MEASUREMENTS.md.
 """
+import dataclasses
 import functools
 
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.closed_loop import run_flip
+from rhex_flip.control.flip_types import Phase
 from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.sim.simulator import Pose
 from rhex_flip.trial import metrics
@@ -92,6 +94,20 @@ def test_linoleum_scaled_pumps_energy():
     for lg in logs("linoleum_scaled"):
         apexes = [p["apex"] for p in per_thrust(lg)]
         assert len(apexes) >= 2 and apexes[1] > apexes[0] + 0.05, apexes
+
+
+def test_a_weak_battery_flips_carpet_by_the_tail_free_retry():
+    """Carpet on a 21 V battery (the fault sweep's sag, from the start): the tail-down thrusts keep the tail down
+    and stall below the flip; the one retry from rest, its tail constraint spent, flips with the tail lifted."""
+    sp = dataclasses.replace(SP, battery_voltage=21.0)
+    for seed in (1, 2, 3):
+        lg = run_flip(R, load_surface("carpet"), sp, seed=seed, t_max=8.0)
+        phase, thrusts = lg.array("phase"), lg.array("thrusts")
+        tail_down_part = np.where(thrusts < lg.thrusts, phase, 0)
+        lift_before = metrics.tail_lift_max(R, tail_down_part, lg.array("pitch"), lg.array("z"))
+        retried = np.any((phase == int(Phase.POSE_II)) & (thrusts >= 1))   # posed again after a thrust
+        assert lg.success and lg.thrusts >= 2 and retried, outcome(lg)
+        assert lift_before <= TAIL_DOWN < tail_lift(lg), (lift_before, outcome(lg))
 
 
 def test_open_loop_never_flips_on_linoleum():

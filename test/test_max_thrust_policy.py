@@ -87,3 +87,20 @@ def test_bad_measurements_give_zero_torque_and_say_why(field, value):
 def test_an_unknown_solver_is_refused_at_construction():
     with pytest.raises(ParameterError, match="cplex"):
         MaxThrustConfig(method="cplex")
+
+
+def test_a_tail_free_thrust_spends_the_tail_constraint():
+    """The machine's retry (begin(tail_free=True)): the rigid model's T(q) alone, no spring-loaded row; the rear
+    legs alone get the motor limit (14); a tail-constrained thrust begun after it has both rows again."""
+    rng, policy = np.random.default_rng(16), MaxThrust(ROBOT, LINO)
+    st = random_state(ROBOT, rng, Contact.SLIDING)
+    m = st.measurement()
+    policy.begin(m, Phase.THRUST_I, tail_free=True)
+    assert "F_zc,spring>=0" not in policy.problem(m, st.in_contact, Contact.SLIDING).names
+    rear = np.array([True, False, False])
+    cmd = policy.thrust(m, rear, Phase.THRUST_II)
+    lo, _ = torque_box(ROBOT, LINO, m.pair_speed(), m.battery_voltage)
+    assert cmd.ok and cmd.status == "tail_free" and cmd.pair_torque == pytest.approx([lo[0], 0.0, 0.0])
+    policy.begin(m, Phase.FALLBACK)
+    assert "F_zc,spring>=0" in policy.problem(m, st.in_contact, Contact.SLIDING).names
+    assert policy.thrust(m, rear, Phase.FALLBACK).status != "tail_free"

@@ -14,7 +14,8 @@ from rhex_flip.sim.sim_params import load_sim_params
 @pytest.fixture(scope="module")
 def scaled_log():
     """linoleum_scaled: the paper's multi-thrust case, which pumps here as far as its fixed point."""
-    return run_flip(load_robot(), load_surface("linoleum_scaled"), load_sim_params(), seed=1)
+    return run_flip(load_robot(), load_surface("linoleum_scaled"), load_sim_params(), seed=1,
+                    flip_config=pumping.PUMPING_ONLY)
 
 
 def test_every_thrust_is_read_at_its_middle_legs_lift_off(scaled_log):

@@ -5,7 +5,8 @@ than the last. Per thrust of a closed-loop run this prints the body's energy
 (ground truth: kinetic + potential, not the leg springs') and pitch rate
 where the middle legs lift off (the rear legs go on alone from there), the
 apex, and each collision's energy in and out (the COLLISION phase's first
-and last samples). Battery EMF and surface as asked; the controller nominal.
+and last samples). Battery EMF and surface as asked; the controller nominal
+but for its tail-free retry, which is not pumping and is switched off here.
 
     pumping [--surface carpet] [--battery 21.0] [--seeds 5]
 """
@@ -18,10 +19,14 @@ import sys
 import numpy as np
 
 from rhex_flip.closed_loop import run_flip
+from rhex_flip.control.flip_machine import FlipConfig
 from rhex_flip.control.flip_types import THRUST_PHASES, Phase
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.trial import metrics
+
+
+PUMPING_ONLY = FlipConfig(tail_free_retry=False)   # the paper's state machine: no retry after pumping stops
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,7 +86,7 @@ def main(argv=None) -> int:
     print("seed | flipped | per thrust: energy [J] and pitch rate [rad/s] at middle-leg lift-off (pitch), apex "
           "[rad] | collisions: pitch, energy in -> out [J]")
     for seed in range(1, args.seeds + 1):
-        log = run_flip(robot, surface, sim_params, seed=seed)
+        log = run_flip(robot, surface, sim_params, seed=seed, flip_config=PUMPING_ONLY)
         per = "; ".join(f"T{t.thrust} {t.lift_off_energy:.1f} J {t.lift_off_rate:.2f} rad/s ({t.lift_off_pitch:.2f}),"
                         f" apex {t.apex:.3f}" for t in thrust_energies(log))
         hits = "; ".join(f"{c.pitch:.2f} rad {c.energy_in:.1f} -> {c.energy_out:.1f}" for c in collisions(log))

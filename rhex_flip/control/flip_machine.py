@@ -3,6 +3,13 @@
 Start -> Pose I -> Pose II -> Thrust I -> Thrust II -> Ascent -> Apex ->
 Descent -> Collision -> Fallback (renewed thrust) -> ... -> Flipped.
 
+Beyond the paper, when pumping stops raising the apex (or runs out of
+thrusts) a tail-constrained policy gets one retry: Descent -> Collision ->
+Pose I (settle on the back) -> Pose II -> Thrust I with the tail constraint
+spent (ThrustPolicy.begin(..., tail_free=True)). The tail-down thrust caps
+the energy a weak robot injects (docs/MEASUREMENTS.md, "The tail-free
+retry"); a flip with the tail lifted beats none.
+
 The machine decides the phase and, outside the thrust phases, the leg PD
 commands; during a thrust it asks a ThrustPolicy for the pair torques (the
 model-based maximal thrust LP, or the paper's open-loop sweeps). It never
@@ -32,7 +39,7 @@ __all__ = ["AttemptResult", "DONE_PHASES", "FlipConfig", "FlipMachine", "Measure
 class FlipConfig:
     """The machine's tuning (thrust_optimizer's parameters). Angles in the paper's frame unless named phi."""
 
-    max_thrusts: int = param(5, "thrust phases before giving up", "", 1, 50)
+    max_thrusts: int = param(5, "thrust phases before the tail-free retry (without it: giving up)", "", 1, 50)
     kp: float = param(20.0, "leg PD stiffness per motor (poses, fall)", "N m/rad", 0.0, 200.0, name="leg_kp")
     kd: float = param(0.5, "leg PD damping per motor", "N m s/rad", 0.0, 10.0, name="leg_kd")
     pose_tolerance: float = param(0.08, "Pose I reached when every leg is this close", "rad", 0.0, 1.0,
@@ -77,6 +84,11 @@ class FlipConfig:
     #   One period of a toe on its leg spring (ContactConfig.latched_debounce): a stuck rear toe's
     #   stick-slip cycle turns the pitch rate back for shorter than that (Sec. V-C) without the body
     #   falling back.
+    tail_free_retry: bool = param(True, "once pumping stops raising the apex, settle on the back and thrust "
+                                  "once more from rest with the tail constraint spent (the tail lifts)")
+    settle_time: float = param(0.2, "the retry waits on its back this long at rest (the attitude estimator's "
+                               "rest, its pitch re-levelled; without one |pitch rate| < rest_rate) before Pose II",
+                               "s", 0.0, 5.0, declared=False)
     stall_rate: float = param(0.1, "a thrust whose pitch rate stays below this for stall_time has stalled",
                               "rad/s", 0.0, 10.0, declared=False)
     stall_time: float = param(0.1, "... as has one whose T(q) stays empty that long: it ends (-> Apex)", "s",
@@ -138,6 +150,8 @@ class _Attempt:
     falling_since: float | None = None  # [s] since when the thrust's pitch rate is below -rest_rate
     stalled_since: float | None = None  # [s] since when the thrust stalls (pitch rate ~0 or T(q) empty)
     no_contact: int = 0               # consecutive samples of a thrust with no leg touching
+    retry: int = 0                    # the tail-free retry: 0 not (yet), 1 settling for it, 2 its thrust
+    rest_since: float | None = None   # [s] settling for the retry: at rest since
     posing_gaps: int = 0              # gaps over stale_timeout before the first thrust (each restarted the phase)
 
 
@@ -268,12 +282,18 @@ class FlipMachine:
     def _on_pose_i(self, m):
         # From wherever the legs came to rest (a new goal after a fall, limp legs): each leg
         # goes the way round with its toe overhead, not through the ground under the body.
-        target = np.repeat(self.a.pose_i, 2)
+        a, cfg = self.a, self.cfg
+        target = np.repeat(a.pose_i, 2)
         err = np.abs(kin.wrap(target - m.hip_angle))
-        if np.all(err < self.cfg.pose_tolerance):
+        if a.retry == 1:   # wait for the body to rest, and the estimator with it: its pitch integrated
+            # the gyro's residual bias through the whole attempt (0.03 rad seen) and is re-levelled at rest
+            still = m.at_rest if m.at_rest is not None else abs(m.pitch_rate) < cfg.rest_rate
+            a.rest_since = (m.t if a.rest_since is None else a.rest_since) if still else None
+        settled = a.retry != 1 or (a.rest_since is not None and m.t - a.rest_since >= cfg.settle_time - 1e-9)
+        if np.all(err < cfg.pose_tolerance) and settled:
             self._enter(Phase.POSE_II, m.t)
             return self._on_pose_ii(m)
-        if m.t - self.a.t_phase > self.cfg.pose_timeout:
+        if m.t - a.t_phase > cfg.pose_timeout + (cfg.phase_timeout if a.retry == 1 else 0.0):
             self.a.message = f"Pose I not reached in {self.cfg.pose_timeout} s (max error {err.max():.2f} rad)"
             self._enter(Phase.ABORTED, m.t)
         return self._pd(m, target, err=kin.swing_through_air(m.pitch, m.hip_angle, target)), None
@@ -284,8 +304,9 @@ class FlipMachine:
         gamma = np.full(3, self.touch_gamma + self.cfg.preload_angle)
         if m.t - self.a.t_phase >= self.cfg.preload_time:
             self.a.thrusts += 1
+            self.a.retry = 2 if self.a.retry else 0
             self._enter(Phase.THRUST_I, m.t)
-            self.policy.begin(m, Phase.THRUST_I)
+            self.policy.begin(m, Phase.THRUST_I, tail_free=self.a.retry == 2)
             return self._on_thrust_i(m)
         return self._pd(m, np.repeat(kin.hip_angles(m.pitch, gamma), 2)), None
 
@@ -311,15 +332,24 @@ class FlipMachine:
     def _on_apex(self, m):
         a = self.a
         apex = m.pitch
+        if a.retry == 2:
+            a.message = f"the tail-free retry did not flip either (apex {apex:.3f} rad)"
+            self._enter(Phase.ABORTED, m.t)
+            return self._pre_impact_pd(m), None
         if a.thrusts >= self.cfg.max_thrusts:
-            a.message = f"no flip after {a.thrusts} thrusts (max {self.cfg.max_thrusts})"
-            self._enter(Phase.ABORTED, m.t)
+            why = f"no flip after {a.thrusts} thrusts (max {self.cfg.max_thrusts})"
         elif apex <= a.last_apex + self.cfg.min_apex_gain:
-            a.message = f"apex {apex:.3f} rad not above the last {a.last_apex:.3f} rad: thrust balances collision loss"
-            self._enter(Phase.ABORTED, m.t)
+            why = f"apex {apex:.3f} rad not above the last {a.last_apex:.3f} rad: thrust balances collision loss"
         else:
             a.last_apex = apex
             self._enter(Phase.DESCENT, m.t)
+            return self._pre_impact_pd(m), None
+        if self.cfg.tail_free_retry and getattr(self.policy, "tail_constrained", False) and a.retry == 0:
+            a.retry, a.message = 1, f"{why}; retrying from rest with the tail free"
+            self._enter(Phase.DESCENT, m.t)
+        else:
+            a.message = why
+            self._enter(Phase.ABORTED, m.t)
         return self._pre_impact_pd(m), None
 
     def _on_descent(self, m):
@@ -332,11 +362,15 @@ class FlipMachine:
         return self._pre_impact_pd(m), None
 
     def _on_collision(self, m):
+        if self.a.retry == 1:   # the retry: no renewed thrust; lie flat on the back (Pose I) and settle
+            self.a.pose_i = kin.hip_angles(0.0, np.full(3, self.touch_gamma))
+            self._enter(Phase.POSE_I, m.t)
+            return self._on_pose_i(m)
         if m.pitch_rate > 0.0:  # decompression: renewed thrust with middle and rear legs
             self.a.thrusts += 1
             self.a.touched = np.zeros(3, dtype=bool)
             self._enter(Phase.FALLBACK, m.t)
-            self.policy.begin(m, Phase.FALLBACK)
+            self.policy.begin(m, Phase.FALLBACK, tail_free=False)
             return self._thrust(m, Phase.FALLBACK)
         return self._pre_impact_pd(m), None
 
@@ -346,7 +380,9 @@ class FlipMachine:
         if m.pitch_rate < -cfg.rest_rate and m.t - a.t_phase > 0.1:
             if a.falling_since is None:
                 a.falling_since = m.t
-            if m.t - a.falling_since >= cfg.fall_time - 1e-9:
+            # With the tail free the rear legs raise the body while its pitch sags: a fall is one that
+            # lasts as long as a stall.
+            if m.t - a.falling_since >= (cfg.stall_time if a.retry == 2 else cfg.fall_time) - 1e-9:
                 # The thrust can no longer hold the pitch up: it is over.
                 return self._end_thrust(m)
         else:

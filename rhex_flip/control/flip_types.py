@@ -56,6 +56,7 @@ class Measurement:
     toe_speed_sigma: np.ndarray | None = None  # (3,) [m/s] its 1-sigma
     velocity: np.ndarray | None = None      # (3,) [m/s] body velocity since the last rest, world frame
     velocity_sigma: float = float("nan")    # [m/s] its 1-sigma per axis
+    at_rest: bool | None = None             # the attitude estimator reports rest (bias learnt, pitch re-levelled)
 
     def pair_angle(self) -> np.ndarray:
         """Mean hip angle of each pair (left and right legs move together)."""
@@ -81,9 +82,16 @@ class ThrustCommand:
 
 
 class ThrustPolicy(Protocol):
-    """Pair torques during a thrust phase, for the legs flagged active."""
+    """Pair torques during a thrust phase, for the legs flagged active.
 
-    def begin(self, m: Measurement, phase: Phase) -> None: ...
+    tail_constrained: the policy keeps the tail down, so that the machine's tail-free retry
+    (FlipConfig.tail_free_retry) has a constraint to spend; False (the default when absent) for one without.
+    """
+
+    tail_constrained: bool
+
+    def begin(self, m: Measurement, phase: Phase, tail_free: bool = False) -> None:
+        """A thrust starts; tail_free: this one may lift the tail (the machine's retry)."""
 
     def thrust(self, m: Measurement, active: np.ndarray, phase: Phase) -> ThrustCommand: ...
 

@@ -2,6 +2,10 @@
 planar contact model the stiction detector selects and solve the LP of
 Definition 2 for the pair torques that maximise pitch acceleration within T(q).
 
+A thrust the machine begins tail_free (its retry, once pumping stalls) spends
+that constraint: the rigid model's T(q) alone, and once the rear legs push
+alone, the rear pair at its motor limit (14).
+
 T(q) keeps the tail down twice (eq. 15, F_zc >= tail_force_margin): in the
 paper's rigid model, whose toe forces follow the torques at once, and in the
 spring-loaded model (dynamics.spring_loaded), whose touching legs push with
@@ -65,13 +69,16 @@ class MaxThrustConfig:
 class MaxThrust:
     """ThrustPolicy: tau* = argmax alpha_dd over T(q), by lp.solve(config.method)."""
 
+    tail_constrained = True
+
     def __init__(self, robot: RobotParams, surface: SurfaceParams, config: MaxThrustConfig = MaxThrustConfig()):
         self.robot, self.surface, self.cfg = robot, surface, config
         self.file_surface = surface
         self.online = OnlineFriction(robot, surface) if config.estimate_friction else None
+        self.tail_free = False
 
-    def begin(self, m: Measurement, phase: Phase) -> None:
-        pass
+    def begin(self, m: Measurement, phase: Phase, tail_free: bool = False) -> None:
+        self.tail_free = tail_free
 
     def commanded(self, m: Measurement, phase: Phase, motor_torque: np.ndarray) -> None:
         """Feed the online friction fit; once it is confident the LP takes its mu_t."""
@@ -89,6 +96,11 @@ class MaxThrust:
         active = np.asarray(active, dtype=bool)
         contact = contact_model(m, active)
         try:
+            if self.tail_free and active[0] and not active[1:].any():
+                # The rear legs alone, the tail free to rise: as much nose-up torque as the motors give (14).
+                lo, _ = lp.torque_box(self.robot, self.surface, m.pair_speed(), m.battery_voltage)
+                return ThrustCommand(np.array([lo[0], 0.0, 0.0]), ok=True, status="tail_free",
+                                     contact_model=MODEL_CODE[contact])
             problem = self.problem(m, active, contact)
             if isinstance(problem, str):
                 return ThrustCommand(np.zeros(3), ok=False, status=problem, contact_model=MODEL_CODE[contact])
@@ -119,7 +131,7 @@ class MaxThrust:
             return problem
         g0 = problem.g0.copy()
         g0[problem.names.index("F_zc>=0")] -= self.cfg.tail_force_margin
-        if not self.cfg.spring_aware or m.compression is None:
+        if not self.cfg.spring_aware or self.tail_free or m.compression is None:
             return replace(problem, g0=g0)
         touching = np.asarray(m.in_contact, dtype=bool) | active
         spring = dyn.spring_loaded(self.robot, self.surface, m.pitch, m.pitch_rate, gamma, touching,

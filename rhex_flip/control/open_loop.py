@@ -49,7 +49,9 @@ class OpenLoopSweep:
         self._phi0 = np.zeros(3)
         self._t0 = 0.0
 
-    def begin(self, m: Measurement, phase: Phase) -> None:
+    tail_constrained = False   # no tail constraint to spend: a retry would repeat the same sweeps
+
+    def begin(self, m: Measurement, phase: Phase, tail_free: bool = False) -> None:
         self._phi0 = m.pair_angle()
         self._t0 = m.t
 

@@ -155,7 +155,7 @@ class ThrustOptimizerNode(Node):
                         acceleration=np.array((att.acceleration.x, att.acceleration.y, att.acceleration.z)),
                         toe_speed=np.asarray(c.toe_speed, float), toe_speed_sigma=np.asarray(c.toe_speed_sigma, float),
                         velocity=np.array((att.velocity.x, att.velocity.y, att.velocity.z)),
-                        velocity_sigma=att.velocity_sigma)
+                        velocity_sigma=att.velocity_sigma, at_rest=bool(att.at_rest))
         if not all_finite((m.pitch, m.pitch_rate, m.pitch_acceleration, m.battery_voltage), m.hip_angle, m.hip_speed):
             self.diag.error("non-finite attitude, joint state or battery: zero torque", "rejected_nonfinite")
             return None
