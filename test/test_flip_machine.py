@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from rhex_flip.control.flip_machine import FlipConfig, FlipMachine, Measurement, Phase, ThrustCommand
+from rhex_flip.control.flip_machine import SETTLING, FlipConfig, FlipMachine, Measurement, Phase, ThrustCommand
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import load_robot, load_surface
 
@@ -258,7 +258,18 @@ def test_the_retry_also_follows_the_last_allowed_thrust():
     fm = started(FakePolicy(tail_constrained=True), FlipConfig(max_thrusts=1))
     _, t = to_thrust(fm)
     t = _bounce(fm, t, 0.6)
-    assert fm.phase == Phase.DESCENT and "max 1" in fm.result().message and fm.a.retry == 1
+    assert fm.phase == Phase.DESCENT and "max 1" in fm.result().message and fm.a.retry == SETTLING
+
+
+def test_a_retry_whose_body_never_rests_ends_the_attempt():
+    fm = started(FakePolicy(tail_constrained=True), FlipConfig(max_thrusts=5))
+    _, t = to_thrust(fm)
+    t0 = t = _to_retry(fm, t)
+    phi = np.repeat(fm.a.pose_i, 2)
+    while not fm.done and t < 10.0:
+        fm.step(meas(t := t + 0.002, 0.1, 0.5 if int(t / 0.1) % 2 else -0.5, phi=phi))   # rocking, never at rest
+    assert fm.phase == Phase.ABORTED and "not at rest on the back" in fm.result().message
+    assert t - t0 == pytest.approx(fm.cfg.pose_timeout + fm.cfg.phase_timeout, abs=0.005)
 
 
 def test_no_retry_without_a_tail_constraint_to_spend_or_when_switched_off():

@@ -135,6 +135,10 @@ class AttemptResult:
     t_start: float       # [s] when the attempt started
 
 
+# _Attempt.retry: the tail-free retry not (yet) decided, the body settling for it, its thrust running
+NO_RETRY, SETTLING, RETRYING = 0, 1, 2
+
+
 @dataclass
 class _Attempt:
     t_start: float = 0.0
@@ -150,7 +154,7 @@ class _Attempt:
     falling_since: float | None = None  # [s] since when the thrust's pitch rate is below -rest_rate
     stalled_since: float | None = None  # [s] since when the thrust stalls (pitch rate ~0 or T(q) empty)
     no_contact: int = 0               # consecutive samples of a thrust with no leg touching
-    retry: int = 0                    # the tail-free retry: 0 not (yet), 1 settling for it, 2 its thrust
+    retry: int = NO_RETRY             # the tail-free retry: NO_RETRY, SETTLING or RETRYING
     rest_since: float | None = None   # [s] settling for the retry: at rest since
     posing_gaps: int = 0              # gaps over stale_timeout before the first thrust (each restarted the phase)
 
@@ -285,16 +289,20 @@ class FlipMachine:
         a, cfg = self.a, self.cfg
         target = np.repeat(a.pose_i, 2)
         err = np.abs(kin.wrap(target - m.hip_angle))
-        if a.retry == 1:   # wait for the body to rest, and the estimator with it: its pitch integrated
-            # the gyro's residual bias through the whole attempt (0.03 rad seen) and is re-levelled at rest
+        settling = a.retry == SETTLING
+        if settling:   # wait for the body to rest, and the estimator with it: its pitch integrated the
+            # gyro's residual bias through the whole attempt (0.03 rad seen) and is re-levelled at rest
             still = m.at_rest if m.at_rest is not None else abs(m.pitch_rate) < cfg.rest_rate
             a.rest_since = (m.t if a.rest_since is None else a.rest_since) if still else None
-        settled = a.retry != 1 or (a.rest_since is not None and m.t - a.rest_since >= cfg.settle_time - 1e-9)
-        if np.all(err < cfg.pose_tolerance) and settled:
+        settled = not settling or (a.rest_since is not None and m.t - a.rest_since >= cfg.settle_time - 1e-9)
+        posed = bool(np.all(err < cfg.pose_tolerance))
+        if posed and settled:
             self._enter(Phase.POSE_II, m.t)
             return self._on_pose_ii(m)
-        if m.t - a.t_phase > cfg.pose_timeout + (cfg.phase_timeout if a.retry == 1 else 0.0):
-            self.a.message = f"Pose I not reached in {self.cfg.pose_timeout} s (max error {err.max():.2f} rad)"
+        limit = cfg.pose_timeout + (cfg.phase_timeout if settling else 0.0)   # the retry: also the fall's rest
+        if m.t - a.t_phase > limit:
+            a.message = (f"Pose I not reached in {limit:g} s (max error {err.max():.2f} rad)" if not posed else
+                         f"not at rest on the back {limit:g} s after the fall: no retry")
             self._enter(Phase.ABORTED, m.t)
         return self._pd(m, target, err=kin.swing_through_air(m.pitch, m.hip_angle, target)), None
 
@@ -304,9 +312,9 @@ class FlipMachine:
         gamma = np.full(3, self.touch_gamma + self.cfg.preload_angle)
         if m.t - self.a.t_phase >= self.cfg.preload_time:
             self.a.thrusts += 1
-            self.a.retry = 2 if self.a.retry else 0
+            self.a.retry = RETRYING if self.a.retry == SETTLING else self.a.retry
             self._enter(Phase.THRUST_I, m.t)
-            self.policy.begin(m, Phase.THRUST_I, tail_free=self.a.retry == 2)
+            self.policy.begin(m, Phase.THRUST_I, tail_free=self.a.retry == RETRYING)
             return self._on_thrust_i(m)
         return self._pd(m, np.repeat(kin.hip_angles(m.pitch, gamma), 2)), None
 
@@ -332,7 +340,7 @@ class FlipMachine:
     def _on_apex(self, m):
         a = self.a
         apex = m.pitch
-        if a.retry == 2:
+        if a.retry == RETRYING:
             a.message = f"the tail-free retry did not flip either (apex {apex:.3f} rad)"
             self._enter(Phase.ABORTED, m.t)
             return self._pre_impact_pd(m), None
@@ -344,8 +352,8 @@ class FlipMachine:
             a.last_apex = apex
             self._enter(Phase.DESCENT, m.t)
             return self._pre_impact_pd(m), None
-        if self.cfg.tail_free_retry and getattr(self.policy, "tail_constrained", False) and a.retry == 0:
-            a.retry, a.message = 1, f"{why}; retrying from rest with the tail free"
+        if self.cfg.tail_free_retry and getattr(self.policy, "tail_constrained", False) and a.retry == NO_RETRY:
+            a.retry, a.message = SETTLING, f"{why}; retrying from rest with the tail free"
             self._enter(Phase.DESCENT, m.t)
         else:
             a.message = why
@@ -362,7 +370,7 @@ class FlipMachine:
         return self._pre_impact_pd(m), None
 
     def _on_collision(self, m):
-        if self.a.retry == 1:   # the retry: no renewed thrust; lie flat on the back (Pose I) and settle
+        if self.a.retry == SETTLING:   # the retry: no renewed thrust; lie flat on the back (Pose I) and settle
             self.a.pose_i = kin.hip_angles(0.0, np.full(3, self.touch_gamma))
             self._enter(Phase.POSE_I, m.t)
             return self._on_pose_i(m)
@@ -382,7 +390,7 @@ class FlipMachine:
                 a.falling_since = m.t
             # With the tail free the rear legs raise the body while its pitch sags: a fall is one that
             # lasts as long as a stall.
-            if m.t - a.falling_since >= (cfg.stall_time if a.retry == 2 else cfg.fall_time) - 1e-9:
+            if m.t - a.falling_since >= (cfg.stall_time if a.retry == RETRYING else cfg.fall_time) - 1e-9:
                 # The thrust can no longer hold the pitch up: it is over.
                 return self._end_thrust(m)
         else:
