@@ -55,8 +55,8 @@ class FlipConfig:
                                     "energy in premature contact", "m", 0.0, 0.1)
     #   Clear of the ground while the front legs compress (paper Sec. V-E: their premature contact
     #   during compression does negative work); they reach down again on decompression.
-    descent_gain: float = param(0.5, "share of leg_kp, leg_kd during the fall; high gains yank whirling legs and "
-                                "take pitch momentum from the body", "-", 0.0, 2.0)
+    descent_gain: float = param(0.5, "share of leg_kp, leg_kd during the fall (and the retry's Pose I); high "
+                                "gains yank whirling legs and take pitch momentum from the body", "-", 0.0, 2.0)
     #   The legs whirling from the thrust are brought to the pre-impact pose gently, since their reaction
     #   torque on the body speeds up the fall (paper Sec. V-E, the "sharp drops" after each thrust).
     reach_torque: float = param(3.0, "per motor, on decompression: swings middle and rear toes down to the "
@@ -304,7 +304,10 @@ class FlipMachine:
             a.message = (f"Pose I not reached in {limit:g} s (max error {err.max():.2f} rad)" if not posed else
                          f"not at rest on the back {limit:g} s after the fall: no retry")
             self._enter(Phase.ABORTED, m.t)
-        return self._pd(m, target, err=kin.swing_through_air(m.pitch, m.hip_angle, target)), None
+        # The retry's legs swing at the fall's gentle gains: at full gains the leg PD limit-cycles from ~8 ms
+        # of sensor latency on (docs/MEASUREMENTS.md, "The tail-free retry").
+        gain = cfg.descent_gain if settling else 1.0
+        return self._pd(m, target, err=kin.swing_through_air(m.pitch, m.hip_angle, target), gain=gain), None
 
     def _on_pose_ii(self, m):
         # Press the toes into the ground: the compliant legs take up their slack,
