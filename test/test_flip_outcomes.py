@@ -81,7 +81,8 @@ def test_the_switch_to_the_stuck_toe_model_follows_the_true_stick():
     "12.6-13.0 J) on the first thrust to 0.77-0.92 rad (13.3-14.9 J) on the second, and the third's is "
     "0.77-0.81 rad (13.4-13.9 J), not higher (3 thrusts, no flip, the tail down): the renewed thrust "
     "injects what the collision takes, below the 17 J tail-corner barrier. The paper's rigid model plant "
-    "does worse: 0.72 rad (13.7-14.7 J, sliding KE included), then 0.63-0.64 rad"))
+    "does worse: 0.72 rad (13.7-14.7 J, sliding KE included), then 0.63-0.64 rad. The tail-free retry after "
+    "the pumping (ROS, seeds 1-20) reaches 0.73 rad with 17.0 J, the tail 5-6 cm up, and does not flip either"))
 def test_linoleum_scaled_pumps_to_a_flip_with_the_tail_down():
     """Paper Sec. VI-E: with the torque limits cut 20/20/90 % the flip takes 3 thrusts, 10/10."""
     runs = logs("linoleum_scaled")
