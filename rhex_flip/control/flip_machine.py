@@ -374,7 +374,6 @@ class FlipMachine:
 
     def _on_collision(self, m):
         if self.a.retry == SETTLING:   # the retry: no renewed thrust; lie flat on the back (Pose I) and settle
-            self.a.pose_i = kin.hip_angles(0.0, np.full(3, self.touch_gamma))
             self._enter(Phase.POSE_I, m.t)
             return self._on_pose_i(m)
         if m.pitch_rate > 0.0:  # decompression: renewed thrust with middle and rear legs

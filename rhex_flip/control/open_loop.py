@@ -44,12 +44,12 @@ class SweepConfig:
 class OpenLoopSweep:
     """ThrustPolicy: PD tracking of phi_ref(t) = phi_0 - speed t for the legs in contact."""
 
+    tail_constrained = False   # no tail constraint to spend: a retry would repeat the same sweeps
+
     def __init__(self, config: SweepConfig = SweepConfig()):
         self.cfg = config
         self._phi0 = np.zeros(3)
         self._t0 = 0.0
-
-    tail_constrained = False   # no tail constraint to spend: a retry would repeat the same sweeps
 
     def begin(self, m: Measurement, phase: Phase, tail_free: bool = False) -> None:
         self._phi0 = m.pair_angle()
