@@ -66,13 +66,15 @@ def test_stale_torque_command_zeroes_duty_within_20ms_of_node_clock_then_a_new_o
         assert first_zero is not None and first_zero - (t_last + PERIOD) <= TIMEOUT + 1e-9
         for k in range(1, 4):  # and stays zero, answering every sample
             assert not np.any(sample(first_zero + k * PERIOD))
-        # A restarted optimizer (a new node: other participant, same topic) is followed at once.
+        # A restarted optimizer (a new node: other participant, same topic) is followed at once, even when
+        # its first command comes longer after the last than a stray stamp may jump (StampOrder.max_gap_ns).
         new = rclpy.create_node("thrust_optimizer", context=h.context)
         h.executor.add_node(new)
         p_new = new.create_publisher(HipTorque, "rhex/hip_torque", 10)
         assert h.spin_until(lambda: p_new.get_subscription_count() > 0, 5.0)
         tau2 = np.array([-0.8, 0.8, 0.3, -0.3, 0.0, 0.1])
-        t = first_zero + 10 * PERIOD
+        t = first_zero + 1.5
+        p_bat.publish(battery(t - 0.01))
         d = sample(t, tau2, publisher=p_new)
         np.testing.assert_allclose(d, duty_from_torque(ROBOT, tau2, np.array(speed), 23.5), rtol=1e-12)
         new.destroy_node()
@@ -182,21 +184,25 @@ def test_restarted_optimizer_rejoins_and_the_duty_mapper_follows_its_commands(ki
     t_restart = int(round(s.kill["t_restart"] * 1e9))
     new = sorted(k for k in torque_msgs if k > t_restart)
     assert len(new) > 200, "the restarted optimizer does not answer the samples"
-    # Joining a running graph, its subscriptions match one by one (the simulator runs on meanwhile,
-    # answered with zero duty, and the new node's stamp sync falls back after its 1 s wait); from the
-    # new goal on (its first non-zero command) it answers every sample.
-    first_active = next(i for i, k in enumerate(new) if np.any(torque_msgs[k].motor_torque))
-    assert np.all(np.diff(new[first_active:]) == 2_000_000)
     # The bag ends mid-loop: the last samples' duty answers may come after it closed.
     answered = [k for k in new if k in duty]
     assert answered == new[:len(answered)] and len(new) - len(answered) <= 5
     v_times = np.array(sorted(bat))
-    active = 0
-    for k in answered:
+
+    def mapped(k):
         tau = np.asarray(torque_msgs[k].motor_torque)
         v = bat[v_times[max(0, np.searchsorted(v_times, k, side="left") - 1)]].voltage
-        expected = np.clip(duty_from_torque(ROBOT, tau, np.asarray(js[k].velocity), v), -1.0, 1.0)
-        np.testing.assert_allclose(duty[k].duty, expected, rtol=1e-9, atol=1e-12)
-        active += bool(np.any(tau))
-    assert active > 100  # the new optimizer really drives the legs: the goal went again and it flipped
+        return np.clip(duty_from_torque(ROBOT, tau, np.asarray(js[k].velocity), v), -1.0, 1.0)
+    # Joining a running graph, the new node's endpoints match one by one: until the duty mapper hears it,
+    # the mapper answers each sample with zero duty, and the simulator steps on (seen once in 20 runs: for
+    # 0.29 s of sim time after the goal's first command). It hears it within 0.5 s; from the first command
+    # it follows, it follows every one, and every sample is answered in lockstep (2 ms apart).
+    first_active = next(k for k in new if np.any(torque_msgs[k].motor_torque))
+    first_followed = next(k for k in answered if np.any(duty[k].duty))
+    assert first_followed - first_active <= 500_000_000
+    following = [k for k in answered if k >= first_followed]
+    assert np.all(np.diff(following) == 2_000_000)
+    for k in following:
+        np.testing.assert_allclose(duty[k].duty, mapped(k), rtol=1e-9, atol=1e-12)
+    assert sum(bool(np.any(torque_msgs[k].motor_torque)) for k in following) > 100  # the goal went again
     assert s.success and s.thrusts >= 1, s.message

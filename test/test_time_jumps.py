@@ -27,6 +27,13 @@ def test_a_clock_that_jumps_is_followed_after_confirm_samples():
     assert accepted == [False, False, True, True] and order.jumps == 2
 
 
+def test_after_a_silence_any_step_forward_is_in_line_and_the_past_still_is_not():
+    order = StampOrder()
+    order.accept(100)
+    assert order.accept(5 * 10**9, any_gap=True) and not order.jumped   # 5 s later, the input was silent
+    assert not order.accept(4 * 10**9, any_gap=True) and order.jumps == 0
+
+
 def test_repeated_or_shuffled_old_stamps_never_resync():
     order = StampOrder(confirm=3)
     order.accept(1000)

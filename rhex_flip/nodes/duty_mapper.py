@@ -7,7 +7,8 @@ older than command_timeout (checked on every joint state, answering it, once
 commands have come, and by a timer).
 Refused and counted in /diagnostics (the previous command stays, so a dead
 or confused optimizer ends in zero duty by the timeout): a command with NaN
-or Inf, a command stamped before the newest accepted one, hip speeds that
+or Inf, a command stamped before the newest accepted one (after the timeout,
+a later one is taken however far ahead: a restarted optimizer's), hip speeds that
 are not six finite values, a battery voltage outside (0, 100) V. A command
 beyond the motor limits gives duty clipped to [-1, 1] (counted). The
 command_timeout parameter may be changed at run time within its range.
@@ -82,7 +83,9 @@ class DutyMapperNode(Node):
         bat = self.battery.latest_before(stamp_ns(cmd.header.stamp))
         if bat is not None and not self.mapper.set_battery(bat[1], now):
             self.diag.error(self.mapper.status.last_error, "rejected_battery")
-        if not self.order.accept(stamp_ns(cmd.header.stamp)):
+        # After the watchdog's timeout the last command is over: a new optimizer's first command, however
+        # much later it is stamped, starts the stream at once (an older one is still refused).
+        if not self.order.accept(stamp_ns(cmd.header.stamp), any_gap=not self.mapper.command_fresh(now)):
             self.diag.error(f"torque command stamped {stamp_ns(cmd.header.stamp)} ns, before the newest "
                             f"{self.order.last} ns: refused", "rejected_out_of_order")
         else:

@@ -121,15 +121,17 @@ class StampOrder:
         self._run = 0                   # out-of-line samples in a row, in line among themselves
         self._run_last: int | None = None
 
-    def _in_line(self, stamp_ns: int, last: int | None) -> bool:
+    def _in_line(self, stamp_ns: int, last: int | None, any_gap: bool = False) -> bool:
         if last is None:
             return True
         after = stamp_ns > last if self.strict else stamp_ns >= last
-        return after and stamp_ns - last <= self.max_gap_ns
+        return after and (any_gap or stamp_ns - last <= self.max_gap_ns)
 
-    def accept(self, stamp_ns: int) -> bool:
+    def accept(self, stamp_ns: int, any_gap: bool = False) -> bool:
+        """any_gap: a step forward of any length is in line (the input was silent: its gap is no stray
+        stamp's)."""
         self.jumped = False
-        if not self._in_line(stamp_ns, self.last):
+        if not self._in_line(stamp_ns, self.last, any_gap):
             self._run = self._run + 1 if self._run and self._in_line(stamp_ns, self._run_last) else 1
             self._run_last = stamp_ns
             if self._run < self.confirm:
