@@ -547,6 +547,30 @@ def test_an_autonomous_trial_sends_no_goal_and_the_optimizer_flips_the_robot_its
     assert any(s.autonomous and s.phase == s.FLIPPED for s in states)
 
 
+def test_samples_the_controller_did_not_answer_keep_its_last_state_within_the_hold():
+    """A lost IMU message leaves its sample without an answer: its ground truth still counts, in the phase
+    the controller last answered, for up to STATE_HOLD (as long as the machine rides out a gap)."""
+    from rhex_flip.trial import runner
+    robot, period = load_robot(), 0.002
+    c = runner._Client.__new__(runner._Client)
+    c.truth, c.states, c.models = {}, {}, {}
+    for ms in range(0, 3000, 2):
+        ns = int(ms * 1e6)
+        lift = 0.05 if 1200 <= ms < 1210 else 0.0     # the tail corner up 5 cm for 10 ms of Thrust II
+        pitch = 0.5 if ms > 1000 else 0.0
+        c.truth[ns] = (pitch, robot.d * np.sin(pitch) + robot.h * np.cos(pitch) + lift, False, False, 10.0)
+        if ms % 20 != 0 and not 1200 <= ms < 1210:    # 10 % of the samples unanswered, and those of the lift
+            c.states[ns] = (FlipState.IDLE if ms <= 1000 else FlipState.THRUST_II, 1)
+            c.models[ns] = 0
+    figures = c.measured(robot, period)
+    assert figures["truth_coverage"] == 1.0 and figures["tail_lift_max"] == pytest.approx(0.05, abs=1e-6)
+    hold_ms = runner.STATE_HOLD * 1e3
+    for ms in range(1100, int(1100 + 3 * hold_ms), 2):   # the controller silent 3 holds long: not filled
+        c.states.pop(int(ms * 1e6), None)
+    figures = c.measured(robot, period)
+    assert figures["truth_coverage"] == pytest.approx(1 - (2 * hold_ms) / 2000, abs=0.01)
+
+
 def test_ground_truth_figures_need_most_of_the_attempts_samples():
     """A starved real-time client that saw the start of the flip and the robot lying upright afterwards must
     not report the final pitch as the flip's maximum: below MIN_COVERAGE the figures are None, and it says so."""

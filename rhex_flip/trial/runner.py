@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rhex_flip import suite
-from rhex_flip.control.flip_machine import Phase
+from rhex_flip.control.flip_machine import FlipConfig, Phase
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.lockstep import FollowerPace
 from rhex_flip.sim.sim_params import load_sim_params
@@ -243,19 +243,22 @@ class _Client(Node):
         return max(abs(math.remainder(self.truth[k][0] - self.attitude[k], 2 * math.pi)) for k in common)
 
     def measured(self, robot, period: float) -> dict:
-        """The summary's ground-truth figures (rhex_flip.trial.metrics) over the samples whose truth, flip
-        state and torque answer all arrived; {} without ground truth. truth_coverage: the share of the
-        attempt's periods (its first sample out of IDLE to the last sample seen) among them; below
-        metrics.MIN_COVERAGE the figures are None."""
-        stamps = sorted(self.truth.keys() & self.states.keys() & self.models.keys())
+        """The summary's ground-truth figures (rhex_flip.trial.metrics) over the samples whose truth arrived,
+        each with the flip state and the contact model the controller last answered (a sample it did not
+        answer, e.g. one whose IMU message was lost, keeps them for up to STATE_HOLD); {} without ground
+        truth. truth_coverage: the share of the attempt's periods (its first sample out of IDLE to the last
+        sample seen) among them; below metrics.MIN_COVERAGE the figures are None."""
+        held_state, held_model = _held(self.states, self.truth), _held(self.models, self.truth)
+        stamps = sorted(k for k in self.truth if k in held_state and k in held_model)
         if not stamps:
             return {}
-        coverage = metrics.coverage([k * 1e-9 for k in stamps if self.states[k][0] != FlipState.IDLE], period)
+        states = {k: self.states[held_state[k]] for k in stamps}
+        coverage = metrics.coverage([k * 1e-9 for k in stamps if states[k][0] != FlipState.IDLE], period)
         if not metrics.covered(coverage):
             return dict(truth_coverage=coverage)
         pitch, z, middle, stuck, energy = (np.array(c) for c in zip(*(self.truth[k] for k in stamps)))
-        phase, thrusts = (np.array(c) for c in zip(*(self.states[k] for k in stamps)))
-        model = np.array([self.models[k] for k in stamps])
+        phase, thrusts = (np.array(c) for c in zip(*(states[k] for k in stamps)))
+        model = np.array([self.models[held_model[k]] for k in stamps])
         t = np.array(stamps) * 1e-9
         per = metrics.thrust_summaries(phase, thrusts, pitch, energy)
         return dict(truth_coverage=coverage, max_pitch=metrics.max_pitch_until_flip(phase, pitch),
@@ -268,6 +271,23 @@ class _Client(Node):
         if not self.truth:
             return None
         return abs(self.truth[max(self.truth)][0]) > math.pi - suite.UPRIGHT_TOLERANCE
+
+
+STATE_HOLD = FlipConfig.stale_timeout   # [s] the controller's answer holds for the samples it skips: as long
+#   as a gap it rides out (a longer one aborts the attempt)
+
+
+def _held(answers: dict, samples) -> dict:
+    """{sample stamp: the stamp of the newest answer at or before it, at most STATE_HOLD older} [ns]."""
+    keys = np.array(sorted(answers), dtype=np.int64)
+    if keys.size == 0:
+        return {}
+    out = {}
+    for k in samples:
+        i = int(np.searchsorted(keys, k, side="right")) - 1
+        if i >= 0 and k - keys[i] <= STATE_HOLD * 1e9 + 1:
+            out[k] = int(keys[i])
+    return out
 
 
 def _with_pause(opts: TrialOptions) -> dict:
