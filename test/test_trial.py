@@ -161,13 +161,21 @@ def test_sigint_mid_trial_leaves_a_bag_with_every_message_up_to_the_stop(tmp_pat
     trial = load_trial(bag)
     imu, duty = trial.topics["/imu/data_raw"], trial.topics["/motor/duty"]
     assert imu.count > 300
-    # Every sample up to the stop is there: no gap in the 500 Hz stream.
-    with AnyReader([bag]) as r:
-        stamps = sorted(r.deserialize(raw, c.msgtype).header.stamp.nanosec + r.deserialize(raw, c.msgtype).header.stamp.sec * 10**9
-                        for c, _, raw in r.messages(connections=[c for c in r.connections if c.topic == "/imu/data_raw"]))
-    gaps = np.diff(stamps)
+    # Every sample up to the stop is there: no gap in the 500 Hz stream, and a duty answer to each up to the
+    # duty stream's end. The two streams end a few samples apart: the answers in flight when the recorder
+    # stopped (3 once in CI).
+    def stamps(topic):
+        with AnyReader([bag]) as r:
+            return sorted(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                          for m in (r.deserialize(raw, c.msgtype)
+                                    for c, _, raw in r.messages(connections=[c for c in r.connections
+                                                                             if c.topic == topic])))
+    imu_ns, duty_ns = stamps("/imu/data_raw"), stamps("/motor/duty")
+    assert len(imu_ns) == imu.count and len(duty_ns) == duty.count
+    gaps = np.diff(imu_ns)
     assert gaps.max() <= 2_000_000 + 1000, gaps.max()
-    assert abs(duty.count - imu.count) <= 2
+    assert set(k for k in imu_ns if duty_ns[0] <= k <= duty_ns[-1]) <= set(duty_ns)
+    assert abs(imu_ns[-1] - duty_ns[-1]) <= 20_000_000 and abs(imu_ns[0] - duty_ns[0]) <= 20_000_000
 
 
 def test_a_stalled_lockstep_graph_names_the_node_it_waits_for():
