@@ -100,11 +100,12 @@ def test_a_restarted_node_that_stays_deaf_is_restarted_again_then_left(monkeypat
     monkeypatch.setattr(kill_plan.time, "monotonic", lambda: clock[0])
     killer = kill_plan.Killer(KillPlan.parse("thrust_optimizer@THRUST_I+0.5"), {"thrust_optimizer": "p0"},
                               {"thrust_optimizer": ["cmd"]}, Path("/nonexistent"))
-    client = SimpleNamespace(phase=Phase.THRUST_I, t=1.0, t_answered=1.0)
+    client = SimpleNamespace(phase=Phase.THRUST_I, t=1.0, t_answered=1.0, t_answered_run=0.0)
 
-    def at(wall, t, answered=None):
+    def at(wall, t, answered=None, run_since=None):
         clock[0], client.t = wall, t
         client.t_answered = client.t_answered if answered is None else answered
+        client.t_answered_run = client.t_answered_run if run_since is None else run_since
         killer.poll(client)
     at(0.0, 1.0)                      # killed
     at(1.0, 1.6)                      # restarted 0.6 s of sim time later
@@ -114,8 +115,13 @@ def test_a_restarted_node_that_stays_deaf_is_restarted_again_then_left(monkeypat
     at(1.0 + kill_plan.REJOIN_RETRY + 0.1, 3.1)   # deaf: once more
     assert killer.restarts == 2 and events[-2:] == [("kill", "thrust_optimizer"), ("start", "thrust_optimizer")]
     assert killer.t_restart == 3.1
-    at(20.0, 3.5, answered=3.4)       # the second start answers: it stays
+    at(20.0, 3.5, answered=3.4, run_since=3.3)   # the second start answers: it stays
     assert killer.rejoin_wall == pytest.approx(19.0)
+    assert not killer.steady(client)                # but the goal waits for REJOIN_STEADY of answers
+    at(21.0, 3.3 + kill_plan.REJOIN_STEADY + 0.01, answered=3.3 + kill_plan.REJOIN_STEADY)
+    assert killer.steady(client)
+    client.t_answered_run = 3.0                      # a run begun before the (second) start does not count
+    assert not killer.steady(client)
     at(100.0, 9.0)
     assert killer.restarts == 2 and killer.record()["restarts"] == 2
     # one that never answers gets MAX_RESTARTS starts, then the trial's rejoin_timeout ends it

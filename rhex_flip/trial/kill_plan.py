@@ -22,6 +22,8 @@ from rhex_flip.trial.processes import TrialError, check_alive, kill_process, sta
 # node that has not answered REJOIN_RETRY after its start is killed and started again, up to
 # MAX_RESTARTS times.
 CRASH_SAFE_TRANSPORT = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+REJOIN_STEADY = 0.2   # [s] of sim time answered without a gap before the lost goal is sent again (CI: a goal sent
+#                       at the first answer met 96 and 144 ms gaps in the answers as the graph matched)
 REJOIN_RETRY = 15.0   # [s] of wall time; a restart answered in 1.5-3.8 s here (TrialSummary.kill rejoin_wall)
 MAX_RESTARTS = 3
 
@@ -77,6 +79,12 @@ class Killer:
     def rejoined(self) -> bool:
         """The restarted node's graph has answered a sample taken after its (latest) start."""
         return self.rejoin_wall is not None
+
+    def steady(self, client) -> bool:
+        """The restarted node's graph has answered every sample for REJOIN_STEADY since its start: all its
+        inputs and its output have matched (they match one by one after a start), so a goal sent now runs."""
+        return (self.rejoined and client.t_answered_run > self.t_restart
+                and client.t_answered - client.t_answered_run >= REJOIN_STEADY - 1e-9)
 
     def check_alive(self):
         check_alive({n: p for n, p in self.procs.items() if not (self.down and n == self.plan.node)})

@@ -116,7 +116,7 @@ FOLLOWER_REFRESH = 0.05   # [s] of wall time: the newest truth stamp is sent to 
 class _Client(Node):
     """Sends the goal, follows feedback, keeps the numbers the summary needs."""
 
-    def __init__(self, context, progress, realtime: bool = False):
+    def __init__(self, context, progress, realtime: bool = False, period: float = 0.002):
         # lockstep: sim time (/clock); real time: the wall clock the simulator stamps with (the bag's log times)
         super().__init__("flip_trial", context=context,
                          parameter_overrides=[Parameter("use_sim_time", value=not realtime)])
@@ -147,6 +147,9 @@ class _Client(Node):
         self.create_subscription(Attitude, "rhex/attitude", self.on_attitude, 100)
         self.create_subscription(FlipState, "rhex/flip_state", self.on_state, 100)
         self.t_answered = -math.inf  # stamp of the newest sample the optimizer has answered
+        self.t_answered_run = -math.inf   # ... since which it has answered every sample (no step over GAP_PERIODS)
+        self.period_ns = int(round(period * 1e9))
+        self._answered_ns: int | None = None
         self.create_subscription(HipTorque, "rhex/hip_torque", self.on_torque, 100)
         self.sim_lockstep = ""       # what rhex_sim last said it waits for (its diagnostics, 1 Hz)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
@@ -187,6 +190,10 @@ class _Client(Node):
 
     def on_torque(self, m: HipTorque):
         ns = stamp_ns(m.header.stamp)
+        last = self._answered_ns
+        if last is None or ns - last > GAP_PERIODS * self.period_ns:   # a repeated or late one leaves the run
+            self.t_answered_run = self.trial_time(ns)
+        self._answered_ns = ns if last is None else max(ns, last)
         self.t_answered = self.trial_time(ns)
         self.models[ns] = m.contact_model
 
@@ -273,6 +280,7 @@ class _Client(Node):
         return abs(self.truth[max(self.truth)][0]) > math.pi - suite.UPRIGHT_TOLERANCE
 
 
+GAP_PERIODS = 2   # a step of more periods between two answers breaks their run (real time: a late tick skips one)
 STATE_HOLD = FlipConfig.stale_timeout   # [s] the controller's answer holds for the samples it skips: as long
 #   as a gap it rides out (a longer one aborts the attempt)
 
@@ -352,7 +360,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             context = rclpy.Context()
             rclpy.init(context=context)
             executor = make_executor(context)
-        client = _Client(context, progress, opts.realtime)
+        client = _Client(context, progress, opts.realtime, load_sim_params(opts.sim_params_file).control_period)
 
         executor.add_node(client)
         with BagRecorder(client, bag) as recorder:
@@ -588,7 +596,7 @@ class _Goal:
         client, killer, opts = self.client, self.killer, self.opts
         if killer.plan.restart_delay is None:
             return _Finished() if client.t - killer.t_kill > opts.after_kill else _WAIT
-        if not killer.rejoined:   # down, or restarted and not yet answering
+        if not killer.steady(client):   # down, restarted and not yet answering, or not yet every sample
             if not killer.down and time.monotonic() - killer.wall_first_restart > opts.rejoin_timeout:
                 raise TrialError(f"the restarted thrust_optimizer did not answer within {opts.rejoin_timeout:g} s "
                                  f"of wall time ({killer.restarts} start(s)): restarted at t = "
