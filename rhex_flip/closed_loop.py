@@ -35,14 +35,14 @@ from rhex_flip.model import kinematics as kin
 from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.sim.duty_latch import DutyLatch
 from rhex_flip.sim.faults import FaultySimulator, PlantFaults
-from rhex_flip.sim.message_faults import SensorMessageFaults
+from rhex_flip.sim.message_faults import IMU_DROP_RATE, SENSOR_LATENCY, SensorMessageFaults
 from rhex_flip.sim.model_plant import ModelPlant
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
 
 
 CORE_TIMES = ("attitude estimator", "contact detector", "flip machine + policy", "duty mapper")
-MESSAGE_FAULTS = {"fault.sensor_latency": 0.0, "fault.imu_drop_rate": 0.0}   # rhex_sim's, off
+MESSAGE_FAULTS = {SENSOR_LATENCY: 0.0, IMU_DROP_RATE: 0.0}   # rhex_sim's, off
 
 
 def split_faults(faults: dict | None) -> tuple[PlantFaults, float, float]:
@@ -54,7 +54,7 @@ def split_faults(faults: dict | None) -> tuple[PlantFaults, float, float]:
         if not name.startswith(PlantFaults.PREFIX):
             raise ValueError(f"fault parameter {name!r} must start with {PlantFaults.PREFIX!r}")
         plant[name[len(PlantFaults.PREFIX):]] = tuple(value) if isinstance(value, (list, tuple)) else value
-    return PlantFaults.from_dict(plant), message["fault.sensor_latency"], message["fault.imu_drop_rate"]
+    return PlantFaults.from_dict(plant), message[SENSOR_LATENCY], message[IMU_DROP_RATE]
 
 
 @dataclass

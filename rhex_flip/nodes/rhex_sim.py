@@ -40,7 +40,7 @@ from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.sim.duty_latch import DutyLatch
 from rhex_flip.sim.faults import FaultySimulator, PlantFaults
 from rhex_flip.sim.lockstep import Action, Lockstep
-from rhex_flip.sim.message_faults import SensorMessageFaults
+from rhex_flip.sim.message_faults import IMU_DROP_RATE, SENSOR_LATENCY, SensorMessageFaults
 from rhex_flip.sim.sim_params import SimParams
 from rhex_flip.sim.simulator import Pose, Simulator
 from rhex_flip.spec import ParameterError, param, required, validate
@@ -75,9 +75,9 @@ class RhexSimSettings:
                             "or test can then subscribe first and miss nothing)")
     imu_frame: str = param("imu_link", "frame of the IMU samples (aligned with base_link)")
     imu_drop_rate: float = param(0.0, "probability that an IMU message is dropped (seeded by 'seed')", "-",
-                                 0.0, 1.0, name="fault.imu_drop_rate")
+                                 0.0, 1.0, name=IMU_DROP_RATE)
     sensor_latency: float = param(0.0, "IMU and joint-state messages are published this much later (node clock, "
-                                  "rounded up to whole periods)", "s", 0.0, 0.1, name="fault.sensor_latency")
+                                  "rounded up to whole periods)", "s", 0.0, 0.1, name=SENSOR_LATENCY)
 
     def __post_init__(self):
         validate(self)

@@ -13,6 +13,9 @@ from collections import deque
 
 import numpy as np
 
+# rhex_sim's parameter names of these faults (the closed loop reads its presets by them too)
+SENSOR_LATENCY, IMU_DROP_RATE = "fault.sensor_latency", "fault.imu_drop_rate"
+
 
 class SensorMessageFaults:
     def __init__(self, latency: float = 0.0, imu_drop_rate: float = 0.0, seed: int = 1):
