@@ -36,7 +36,7 @@ from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.nodes.scheduling import SchedulingSettings, scheduled
 from rhex_flip.trial import metrics
 from rhex_flip.trial.graph import NODES, InProcessGraph, graph_parameters, parameter_files
-from rhex_flip.trial.kill_plan import CRASH_SAFE_TRANSPORT, KillPlan, Killer
+from rhex_flip.trial.kill_plan import CRASH_SAFE_TRANSPORT, REJOIN_STEADY, KillPlan, Killer
 from rhex_flip.trial.processes import TrialError, check_alive, keep_logs, node_commands, start_processes, stop_processes
 from rhex_flip.trial.recorder import BagRecorder
 from rhex_flip_msgs.action import SelfRight
@@ -598,11 +598,11 @@ class _Goal:
             return _Finished() if client.t - killer.t_kill > opts.after_kill else _WAIT
         if not killer.steady(client):   # down, restarted and not yet answering, or not yet every sample
             if not killer.down and time.monotonic() - killer.wall_first_restart > opts.rejoin_timeout:
-                raise TrialError(f"the restarted thrust_optimizer did not answer within {opts.rejoin_timeout:g} s "
-                                 f"of wall time ({killer.restarts} start(s)): restarted at t = "
-                                 f"{killer.t_restart:.3f} s, samples seen up to "
-                                 f"{client.t:.3f} s, answered up to {client.t_answered:.3f} s "
-                                 "(node logs: logs/ in the bag folder)")
+                raise TrialError(f"the restarted thrust_optimizer did not answer every sample for {REJOIN_STEADY:g} s "
+                                 f"of sim time within {opts.rejoin_timeout:g} s of wall time ({killer.restarts} "
+                                 f"start(s)): restarted at t = {killer.t_restart:.3f} s, samples seen up to "
+                                 f"{client.t:.3f} s, answered up to {client.t_answered:.3f} s, without a gap since "
+                                 f"{client.t_answered_run:.3f} s (node logs: logs/ in the bag folder)")
             return _WAIT
         self.lost, self.next_try = False, client.t
         return None
