@@ -23,6 +23,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from rhex_flip.model.motor import motor_torque_limits
 from rhex_flip.model.params import load_robot
+from rhex_flip.sim.sim_params import load_sim_params
 from rhex_flip.trial.bag_io import load_trial
 from rhex_flip.trial.metrics import MIN_COVERAGE
 from rhex_flip.trial.processes import TrialError, executable
@@ -609,6 +610,7 @@ def test_ground_truth_figures_need_most_of_the_attempts_samples():
     verdict = runner._Finished(SimpleNamespace(success=True, thrusts=1, max_pitch=1.43, message="flipped",
                                                duration=0.55))
     starved.upright = lambda: True
-    runner._fill_summary(summary, starved, verdict, TrialOptions(), SimpleNamespace(record=lambda: None))
+    runner._fill_summary(summary, starved, verdict, TrialOptions(), SimpleNamespace(record=lambda: None),
+                         load_sim_params())
     assert summary.max_pitch == 1.43 and summary.peak_energy is None and summary.tail_lift_max is None
     assert "ground truth of 11 % of the attempt's samples" in summary.message

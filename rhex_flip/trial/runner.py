@@ -30,7 +30,7 @@ from rhex_flip import suite
 from rhex_flip.control.flip_machine import FlipConfig, Phase
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.sim.lockstep import FollowerPace
-from rhex_flip.sim.sim_params import load_sim_params
+from rhex_flip.sim.sim_params import SimParams, load_sim_params
 from rhex_flip.nodes.base import make_executor
 from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.nodes.scheduling import SchedulingSettings, scheduled
@@ -338,6 +338,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
     if opts.single_process and opts.composed:
         raise TrialError("--single-process and --composed exclude each other")
     summary = TrialSummary(opts.surface, opts.controller, opts.seed, bag=str(bag))
+    sim_params = load_sim_params(opts.sim_params_file)   # the client's period and the plant the summary judges
     t_wall = time.monotonic()
     tmp = tempfile.TemporaryDirectory(prefix="rhex_trial_")
     graph, procs, context = None, {}, None
@@ -360,7 +361,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             context = rclpy.Context()
             rclpy.init(context=context)
             executor = make_executor(context)
-        client = _Client(context, progress, opts.realtime, load_sim_params(opts.sim_params_file).control_period)
+        client = _Client(context, progress, opts.realtime, sim_params.control_period)
 
         executor.add_node(client)
         with BagRecorder(client, bag) as recorder:
@@ -369,7 +370,7 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
             if not stop():   # a stop (Ctrl-C) closes the bag now: lingering on took 1.5 s of sim time more
                 _linger(executor, client, opts, t_wall, killer)
         summary.bag = str(recorder.path)
-        _fill_summary(summary, client, verdict, opts, killer)
+        _fill_summary(summary, client, verdict, opts, killer, sim_params)
         client.destroy_node()
     finally:
         stack.close()
@@ -387,7 +388,8 @@ def run_trial(opts: TrialOptions, progress=None, stop=lambda: False) -> TrialSum
     return summary
 
 
-def _fill_summary(summary: TrialSummary, client: _Client, verdict: _Finished, opts: TrialOptions, killer: Killer):
+def _fill_summary(summary: TrialSummary, client: _Client, verdict: _Finished, opts: TrialOptions, killer: Killer,
+                  sim_params: SimParams):
     """The outcome: the action's result (None: none came, the verdict says why) checked against the ground
     truth, and the client's figures."""
     result = verdict.result
@@ -401,7 +403,6 @@ def _fill_summary(summary: TrialSummary, client: _Client, verdict: _Finished, op
         summary.flip_time = float(result.duration) if result.success else None
     else:
         summary.message = verdict.why
-    sim_params = load_sim_params(opts.sim_params_file)
     plant, _ = sim_params.plant(load_robot(), load_surface(opts.surface))
     for key, value in client.measured(plant, sim_params.control_period).items():
         if value is not None or key != "max_pitch":
