@@ -73,3 +73,17 @@ def test_a_node_that_handles_no_sample_is_not_ok():
     assert _status(node)[2]["rate_hz"] == "0.0"
     diag.tick()
     assert _status(node)[:2] == (DiagnosticStatus.OK, "ok")
+
+
+def test_a_peak_is_the_periods_largest_and_only_reported_for_a_period_that_had_one():
+    node = _Node()
+    diag = Diagnostics(node, "test")
+    for age in (2.0, 6.0, 4.0):
+        diag.tick()
+        diag.peak("input_age_max_ms", age)
+    assert _status(node)[2]["input_age_max_ms"] == "6"
+    diag.tick()
+    diag.peak("input_age_max_ms", 1.5)
+    assert _status(node)[2]["input_age_max_ms"] == "1.5"   # a new period starts from nothing
+    diag.tick()
+    assert "input_age_max_ms" not in _status(node)[2]

@@ -131,6 +131,19 @@ def test_lockstep_latency_delivers_every_sample_late_and_the_loop_answers_each(l
     assert s.success and s.thrusts == 1, s.message
 
 
+def test_the_optimizer_reports_the_age_of_the_samples_it_answers(latency_trial):
+    """/diagnostics: thrust_optimizer's input_age_max_ms, each second's oldest input, is the latency (6 ms)."""
+    _, bag = latency_trial
+    ages = []
+    with AnyReader([Path(bag)]) as r:
+        for c, _, raw in r.messages(connections=[c for c in r.connections if c.topic == "/diagnostics"]):
+            for st in r.deserialize(raw, c.msgtype).status:
+                if st.name.startswith("thrust_optimizer"):
+                    ages += [float(kv.value) for kv in st.values if kv.key == "input_age_max_ms"]
+    assert ages, "no input age in thrust_optimizer's diagnostics"
+    assert np.median(ages) == pytest.approx(6.0, abs=0.5), ages
+
+
 def test_imu_drops_are_seeded_and_the_simulator_does_not_wait_for_them(tmp_path):
     runs = []
     for i in range(2):

@@ -262,7 +262,8 @@ class Diagnostics:
     period's last error when it had one or when it handled no sample at all
     (NO_INPUT: a paused lockstep simulation, or inputs that stopped or never
     came), OK again once a period passes clean with samples.
-    Counters and the last error (with its age) stay in the values.
+    Counters and the last error (with its age) stay in the values; a peak
+    (peak()) is the period's largest, reported only for a period that had one.
     """
 
     def __init__(self, node: Node, name: str, period: float = 1.0):
@@ -271,6 +272,7 @@ class Diagnostics:
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.counters: dict[str, int] = {}
         self.values: dict[str, float] = {}
+        self._peaks: dict[str, float] = {}   # the current period's largest of each peak()
         self.report: Callable[[], dict[str, str]] | None = None   # more values in words, asked at each publication
         self.last_error = ""
         self._last_error_t = None   # [s, monotonic] when last_error happened
@@ -286,6 +288,11 @@ class Diagnostics:
 
     def count(self, key: str, n: int = 1):
         self.counters[key] = self.counters.get(key, 0) + n
+
+    def peak(self, key: str, value: float):
+        """Keep the period's largest value of key (e.g. the age of the inputs a node acts on)."""
+        if not value <= self._peaks.get(key, -math.inf):
+            self._peaks[key] = value
 
     def error(self, message: str, key: str = "errors"):
         """Record an error: counted, kept as last_error, logged at most once a second.
@@ -323,6 +330,8 @@ class Diagnostics:
                           KeyValue(key="last_error_age_s", value=f"{now - self._last_error_t:.1f}")]
         st.values += [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         st.values += [KeyValue(key=k, value=f"{v:.6g}") for k, v in sorted(self.values.items())]
+        st.values += [KeyValue(key=k, value=f"{v:.6g}") for k, v in sorted(self._peaks.items())]
+        self._peaks = {}
         if self.report is not None:
             st.values += [KeyValue(key=k, value=v) for k, v in self.report().items()]
         msg = DiagnosticArray(status=[st])

@@ -160,8 +160,11 @@ class ThrustOptimizerNode(Node):
             self.diag.error("non-finite attitude, joint state or battery: zero torque", "rejected_nonfinite")
             return None
         now = self.now()
-        stale = [n for n, ts in (("attitude", stamp_ns(att.header.stamp) * 1e-9), ("joint_states", stamp_ns(js.header.stamp) * 1e-9))
-                 if now - ts > self.input_timeout]
+        inputs = (("attitude", stamp_ns(att.header.stamp) * 1e-9), ("joint_states", stamp_ns(js.header.stamp) * 1e-9))
+        # how old the samples are that the torque answers: carpet's one-thrust flips hold to 6 ms of it and
+        # fail from 8 ms (docs/MEASUREMENTS.md, "What carpet's latency margin rests on")
+        self.diag.peak("input_age_max_ms", 1e3 * (now - min(ts for _, ts in inputs)))
+        stale = [n for n, ts in inputs if now - ts > self.input_timeout]
         if t - v_t > 1.0:
             stale.append("battery")
         if stale:
