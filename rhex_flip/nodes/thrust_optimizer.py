@@ -161,8 +161,8 @@ class ThrustOptimizerNode(Node):
             return None
         now = self.now()
         inputs = (("attitude", stamp_ns(att.header.stamp) * 1e-9), ("joint_states", stamp_ns(js.header.stamp) * 1e-9))
-        # how old the samples are that the torque answers: carpet's one-thrust flips hold to 6 ms of it and
-        # fail from 8 ms (docs/MEASUREMENTS.md, "What carpet's latency margin rests on")
+        # how old the samples are that this torque answers: the tail-down thrust's margin is measured in
+        # milliseconds of it (docs/MEASUREMENTS.md, "What carpet's latency margin rests on")
         self.diag.peak("input_age_max_ms", 1e3 * (now - min(ts for _, ts in inputs)))
         stale = [n for n, ts in inputs if now - ts > self.input_timeout]
         if t - v_t > 1.0:
