@@ -401,10 +401,11 @@ def _rear_alone(a=0.8, compression=0.0, stuck=True):
 def test_the_legs_springs_bound_the_thrust_that_keeps_the_tail_down():
     """A rear leg compressed by Thrust I pushes the hip, and the tail near it, up whatever the torque:
     the spring-loaded tail row binds where the rigid model alone would thrust, and with a stiffly
-    compressed leg no torque keeps the tail down (T(q) empty: the machine coasts)."""
+    compressed leg no torque keeps the tail down (T(q) empty: the machine coasts). The row taken as exact
+    (spring_sigmas 0; its give is the next test's)."""
     from rhex_flip.control.max_thrust import MaxThrust, MaxThrustConfig
     rigid = MaxThrust(R, S, MaxThrustConfig(spring_aware=False))
-    aware = MaxThrust(R, S)
+    aware = MaxThrust(R, S, MaxThrustConfig(spring_sigmas=0.0))
     m, rear = _rear_alone(a=0.5, compression=0.0)
     free, relaxed = rigid.thrust(m, rear, Phase.THRUST_II), aware.thrust(m, rear, Phase.THRUST_II)
     assert free.ok and relaxed.ok and relaxed.pair_torque[0] == pytest.approx(free.pair_torque[0])
@@ -414,6 +415,35 @@ def test_the_legs_springs_bound_the_thrust_that_keeps_the_tail_down():
     assert abs(loaded.pair_torque[0]) < 0.5 * abs(free.pair_torque[0])   # less thrust than the rigid model allows
     m, rear = _rear_alone(a=0.5, compression=0.012)
     assert not aware.thrust(m, rear, Phase.THRUST_II).ok and rigid.thrust(m, rear, Phase.THRUST_II).ok
+
+
+def _tail_down_limit(policy, a=0.5) -> float:
+    """The largest rear-leg compression at which the policy still finds a thrust with the rear legs alone."""
+    lo, hi = 0.0, 0.03
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        m, rear = _rear_alone(a=a, compression=mid)
+        lo, hi = (mid, hi) if policy.thrust(m, rear, Phase.THRUST_II).ok else (lo, mid)
+    return lo
+
+
+def test_the_spring_row_gives_way_by_its_error_and_no_further():
+    """spring_sigmas: T(q) stays open to a stiffer compression than the exact row allows, and at its new limit
+    the thrust is one whose tail force the exact spring-loaded model puts at minus the give,
+    spring_sigmas x spring_sigma x |dF_zc/dC| (the pair's force error carried to the tail)."""
+    from rhex_flip.control.max_thrust import SPRING_SIGMA, MaxThrust, MaxThrustConfig
+    from rhex_flip.model import dynamics as dyn
+    exact = _tail_down_limit(MaxThrust(R, S, MaxThrustConfig(spring_sigmas=0.0)))
+    policy = MaxThrust(R, S, MaxThrustConfig(spring_sigmas=3.0))
+    given = _tail_down_limit(policy)
+    assert 0.0 < exact < given
+    m, rear = _rear_alone(a=0.5, compression=given)
+    tau = policy.thrust(m, rear, Phase.THRUST_II).pair_torque
+    gamma = kin.toe_angles(m.pitch, m.pair_angle())
+    spring = dyn.spring_loaded(R, S, m.pitch, m.pitch_rate, gamma, rear, m.compression, True)
+    per_spring = dyn.tail_force_per_spring(R, S, m.pitch, m.pitch_rate, gamma, rear, m.compression, True)
+    give = 3.0 * SPRING_SIGMA * float(np.linalg.norm(per_spring))
+    assert give > 1.0 and dict(zip(spring.names, spring(tau)))["F_zc"] == pytest.approx(-give, rel=1e-3)
 
 
 def test_a_flipped_machine_never_thrusts_a_robot_back_below_the_tip_over():

@@ -149,10 +149,13 @@ def test_estimator_pitch_error_single_thrust():
 
 
 def test_max_pitch_is_a_measurement_not_the_flip_threshold():
-    """The reported max pitch is the ground truth's largest up to FLIPPED, not the FLIPPED threshold."""
+    """The reported max pitch is the ground truth's largest up to FLIPPED, not the FLIPPED threshold that the
+    estimate crossed (the two differ by the estimate's error there, which can be under 0.1 mrad)."""
     for lg in logs("linoleum"):
-        measured = metrics.max_pitch_until_flip(lg.array("phase"), lg.array("pitch"))
-        assert measured is not None and abs(measured - 1.4234) > 1e-4
+        phase, truth = lg.array("phase"), lg.array("pitch")
+        start, flipped = np.flatnonzero(phase != Phase.IDLE)[0], np.flatnonzero(phase == Phase.FLIPPED)[0]
+        reported = metrics.log_figures(R, lg)["max_pitch"]
+        assert reported == truth[start:flipped + 1].max() != lg.array("est_pitch")[start:flipped + 1].max()
 
 
 @pytest.mark.parametrize("k", range(4))
@@ -161,9 +164,12 @@ def test_a_new_goal_flips_from_legs_left_anywhere_by_a_fall(k):
 
     Pose I swings each leg with its toe overhead (kinematics.swing_through_air): the shorter
     way round, a toe resting on the far side levered the body nose-down past the abort limit.
+    The flip is asked for, not one thrust: the drop onto the tail in Pose I leaves the pitch estimate a few
+    mrad off when Thrust I starts, and about one such start in five needs the pumping (docs/MEASUREMENTS.md,
+    "The legs' dampers and the row's error").
     """
     hips = np.random.default_rng(100 + k).uniform(-np.pi, np.pi, 6)
     log = run_flip(R, load_surface("linoleum"), SP, seed=1, t_max=5.0, start_pose=Pose(hip_angles=hips))
     posing = np.isin(log.array("phase"), (2, 3))  # POSE_I, POSE_II
     assert log.array("pitch")[posing].min() > -0.1, hips
-    assert log.success and log.thrusts == 1, (hips, log.message)
+    assert log.success, (hips, log.message)

@@ -29,7 +29,8 @@ LINO = load_surface("linoleum")
 def synthetic(rng, mu, mu_b=LINO.mu_b, noise=0.0, forces=False):
     """A Thrust I sample built from the fit's own relations at toe friction mu: middle and front toes sliding
     backward and speeding up, the rear toe stuck under its spring and damper, the tail sliding forward; the
-    body's acceleration what the forces leave after the toes' masses took theirs."""
+    legs' torques and the body's acceleration what the ground forces leave after the toes' masses took
+    theirs."""
     p = ROBOT
     r, n = p.toe_radius, p.motors_per_pair
     m_toe = n * legs.leg_masses(p)[1]        # a pair's toes
@@ -38,15 +39,16 @@ def synthetic(rng, mu, mu_b=LINO.mu_b, noise=0.0, forces=False):
     rate = np.array([rng.uniform(-0.2, 0.2), 0.0, 0.0])
     toe_acc = np.array([0.0, rng.uniform(-40.0, 0.0), rng.uniform(-40.0, 0.0)])
     l_c = p.l - r - compression
+    toe_moment = m_toe * (p.l - compression) * (np.cos(gamma) * GRAVITY + np.sin(gamma) * toe_acc)
     tau = np.zeros(3)
     tau[1:] = rng.uniform(-8.0, -3.0, 2)
-    g_z = -tau / (l_c * np.cos(gamma) + mu * (l_c * np.sin(gamma) + r))
+    g_z = (toe_moment - tau) / (l_c * np.cos(gamma) + mu * (l_c * np.sin(gamma) + r))
     g_y = mu * g_z
     # the stuck rear toe: any ground force whose radial part its spring and damper carry, balanced by its torque
     g_z[0] = rng.uniform(20.0, 60.0)
     spring = n * (p.leg_stiffness * compression[0] + legs.leg_damping(p) * rate[0])
     g_y[0] = (math.sin(gamma[0]) * g_z[0] - spring) / math.cos(gamma[0])
-    tau[0] = -(l_c[0] * math.cos(gamma[0]) * g_z[0] + (l_c[0] * math.sin(gamma[0]) + r) * g_y[0])
+    tau[0] = toe_moment[0] - (l_c[0] * math.cos(gamma[0]) * g_z[0] + (l_c[0] * math.sin(gamma[0]) + r) * g_y[0])
     f_zc = rng.uniform(0.0, 50.0)
     body = p.m - 3 * m_toe
     acc = np.array([(g_y.sum() - mu_b * f_zc - m_toe * toe_acc.sum()) / body, 0.0,

@@ -200,3 +200,29 @@ def test_spring_loaded_matches_mujoco(stuck):
         want = np.asarray(case[7])
         assert np.abs(got - want).max() <= 2e-5 * (1.0 + np.abs(want)).max(), (stuck, case[:5], got, want)
         done += 1
+
+
+def test_a_leg_pushes_with_its_spring_and_its_damper_never_pulling():
+    k, c = dy.pair_stiffness(ROBOT), dy.pair_damping(ROBOT)
+    assert dy.spring_force(ROBOT, 0.01) == pytest.approx(k * 0.01)
+    assert dy.spring_force(ROBOT, 0.01, 0.2) == pytest.approx(k * 0.01 + c * 0.2)     # compressing: the damper adds
+    assert dy.spring_force(ROBOT, 0.01, -0.1) == pytest.approx(k * 0.01 - c * 0.1)    # extending: it takes away
+    assert dy.spring_force(ROBOT, 0.01, -10.0) == 0.0    # extending faster than the damper lets go: the toe lifts
+    assert dy.spring_force(ROBOT, -0.001, 5.0) == 0.0    # not compressed: nothing
+
+
+@pytest.mark.parametrize("stuck", [False, True])
+def test_each_legs_force_moves_the_tail_force_by_its_sensitivity(stuck):
+    """tail_force_per_spring is dF_zc/dC_i: the dampers' force c delta_dot_i on top of the springs' moves the
+    spring-loaded model's F_zc by exactly that sum, and none of its torque gains; a leg off the ground adds
+    nothing."""
+    gamma, on = np.array([0.6, 2.0, 2.5]), np.array([True, True, True])
+    delta, rate = np.array([0.010, 0.006, 0.004]), np.array([0.3, -0.2, 0.1])
+    at_rest = dy.spring_loaded(ROBOT, LINO, 0.4, 1.0, gamma, on, delta, stuck)
+    moving = dy.spring_loaded(ROBOT, LINO, 0.4, 1.0, gamma, on, delta, stuck, compression_rate=rate)
+    per_spring = dy.tail_force_per_spring(ROBOT, LINO, 0.4, 1.0, gamma, on, delta, stuck)
+    shift = moving.row("F_zc")[0] - at_rest.row("F_zc")[0]
+    assert abs(shift) > 1.0 and shift == pytest.approx(float(per_spring @ (dy.pair_damping(ROBOT) * rate)), rel=1e-9)
+    assert moving.gain == pytest.approx(at_rest.gain, abs=1e-12)
+    lifted = dy.tail_force_per_spring(ROBOT, LINO, 0.4, 1.0, gamma, np.array([True, False, True]), delta, stuck)
+    assert lifted[1] == 0.0 and lifted[[0, 2]] == pytest.approx(per_spring[[0, 2]])

@@ -116,6 +116,24 @@ def test_alpha_and_gyro_follow_the_papers_pitch(sim):
     np.testing.assert_allclose(s.accel, 0.0, atol=0.05)
 
 
+def test_the_gyro_reads_the_periods_mean_rate_like_the_accelerometer(sim):
+    """In the air, legs spun up by full duty turn the body back at a rate that changes within each period:
+    the gyro reads the period's pitch change over its length, not the rate at its end."""
+    sim.reset(Pose(z=1.0, hip_angles=[math.pi] * 6), settle=False)
+    dt = PARAMS.control_period
+    before = sim.sample()
+    ends, means, readings = [], [], []
+    for _ in range(5):
+        sim.step(np.ones(6))
+        s = sim.sample()
+        means.append(math.remainder(s.truth.alpha - before.truth.alpha, 2 * math.pi) / dt)
+        ends.append(s.truth.alpha_dot)
+        readings.append(s.gyro[1])
+        before = s
+    np.testing.assert_allclose(readings, means, rtol=1e-6, atol=1e-9)
+    assert max(abs(e - m) for e, m in zip(ends, means)) > 0.05      # the rate changed within the periods
+
+
 def test_positive_duty_turns_the_leg_counter_clockwise_in_the_plane(sim):
     sim.reset(Pose(z=1.0, hip_angles=[math.pi] * 6), settle=False)   # legs straight down, in the air
     m, d = sim.model, sim.data

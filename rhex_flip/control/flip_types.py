@@ -67,6 +67,15 @@ class Measurement:
         return kin.pair_mean(self.hip_speed)
 
 
+def compression_rate(m: Measurement, before: Measurement | None) -> np.ndarray:
+    """(3,) [m/s] each pair's compression rate over the period from the sample before (0 where either sample
+    does not know it)."""
+    if before is None or m.compression is None or before.compression is None or not m.t > before.t:
+        return np.zeros(3)
+    rate = (np.asarray(m.compression, float) - np.asarray(before.compression, float)) / (m.t - before.t)
+    return np.nan_to_num(rate, nan=0.0, posinf=0.0, neginf=0.0)
+
+
 @dataclass
 class ThrustCommand:
     """What a thrust policy returns: pair torques and what the model predicted."""

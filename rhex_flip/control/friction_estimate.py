@@ -7,11 +7,13 @@ for RHex's spring legs (model/legs.py: a toe point mass on a damped radial
 spring), sample by sample, with the ground forces of the touching toes and
 the tail corner as unknowns:
 
-- each touching leg is a link whose torque balances the ground force's
-  moment about the hip; the torque that reaches it is the motor's less what
-  turns the rotor and the toe, tau_leg = tau_motor - J_leg phi_dd
-  (J_leg = reflected rotor inertia + toe mass l^2), so
-      l_c cos g G_z + (l_c sin g + r) G_y = -tau_leg,   l_c = l - r - delta;
+- each touching leg is a massless link between its motor and its toe's
+  point mass: the ground force's moment about the hip balances the torque
+  that reaches the link, the motor's less what turns the rotor,
+  tau_leg = tau_motor - J_rotor phi_dd, and what the toe's weight and its
+  acceleration along the ground (a_toe) take,
+      l_c cos g G_z + (l_c sin g + r) G_y = -tau_leg + n m_toe (l - delta) (cos g g + sin g a_toe),
+  l_c = l - r - delta (the toe sphere's centre);
 - a sliding middle or front toe (backward, beyond slide_sigmas of its speed
   estimate) has its ground force on the friction cone, G_y = mu_t G_z;
 - the rear toe, stuck, pushes with what its spring and damper carry,
@@ -50,11 +52,11 @@ from rhex_flip.model import dynamics as dyn
 from rhex_flip.model import kinematics as kin
 from rhex_flip.model import legs
 from rhex_flip.model.dynamics import GRAVITY
-from rhex_flip.model.motor import duty_from_torque, leg_inertia, torque_from_duty
+from rhex_flip.model.motor import duty_from_torque, rotor_armature, torque_from_duty
 from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.spec import param, validate
 
-from .flip_types import Measurement, Phase
+from .flip_types import Measurement, Phase, compression_rate
 
 # Samples from a command to the period a sample measures under it: the duty computed from sample k acts from
 # t_k+1 (the robot's actuation delay; the simulator's duty latch), and sample k+2 measures [t_k+1, t_k+2].
@@ -81,14 +83,14 @@ class FrictionConfig:
     # carpet, asphalt and packed dirt, seeds 1-3, Thrust I samples (`friction_rows --seeds 3`, MEASUREMENTS).
     vertical_sigma: float = param(8.5, "1-sigma of the vertical force balance (accelerometer, leg masses)", "N",
                                   0.0, 1e3, lo_open=True, declared=False)
-    horizontal_sigma: float = param(4.7, "1-sigma of the horizontal force balance", "N", 0.0, 1e3, lo_open=True,
+    horizontal_sigma: float = param(4.6, "1-sigma of the horizontal force balance", "N", 0.0, 1e3, lo_open=True,
                                     declared=False)
-    rear_torque_sigma: float = param(0.32, "1-sigma of the rear pair's torque on its legs (motor model)",
+    rear_torque_sigma: float = param(0.20, "1-sigma of the rear pair's torque on its legs (motor model)",
                                      "N m", 0.0, 1e3, lo_open=True, declared=False)
-    slide_torque_sigma: float = param(2.06, "1-sigma of a sliding pair's torque on its legs (motor model, hip "
+    slide_torque_sigma: float = param(2.0, "1-sigma of a sliding pair's torque on its legs (motor model, hip "
                                       "acceleration from period-mean encoder speeds)", "N m", 0.0, 1e3,
                                       lo_open=True, declared=False)
-    spring_sigma: float = param(5.5, "1-sigma of the stuck rear pair's spring and damper force (estimated "
+    spring_sigma: float = param(1.9, "1-sigma of the stuck rear pair's spring and damper force (estimated "
                                 "compression and its rate)", "N", 0.0, 1e3, lo_open=True, declared=False)
 
     def __post_init__(self):
@@ -110,7 +112,7 @@ class ForceSample:
     pitch: float                 # [rad] alpha
     acceleration: np.ndarray     # (3,) [m/s^2] body acceleration, world frame (REP-103), gravity removed
     gamma: np.ndarray            # (3,) [rad] toe angles
-    leg_torque: np.ndarray       # (3,) [N m] pair torque on the legs over the period (motor less rotor and toe)
+    leg_torque: np.ndarray       # (3,) [N m] pair torque on the legs over the period (the motors' less the rotors')
     in_contact: np.ndarray       # (3,) bool
     compression: np.ndarray      # (3,) [m]
     toe_speed: np.ndarray        # (3,) [m/s], + forward
@@ -129,7 +131,6 @@ class FrictionEstimator:
         self.robot, self.mu_b, self.cfg = robot, surface.mu_b, config
         self.grid = np.arange(config.mu_min, config.mu_max + 0.5 * config.mu_step, config.mu_step)
         self._mu2 = self.grid * self.grid
-        self._pair_damping = robot.motors_per_pair * legs.leg_damping(robot)   # [N s/m]
         self._toe_mass = robot.motors_per_pair * legs.leg_masses(robot)[1]     # [kg] a pair's toes
         self.reset()
 
@@ -214,12 +215,16 @@ class FrictionEstimator:
         sigma = {"z": cfg.vertical_sigma, "y": cfg.horizontal_sigma}
         measured = {"z": p.m * (a[2] + GRAVITY) - m_toe * a[2] * c.sum(),
                     "y": p.m * a[0] + m_toe * float(np.sum(np.where(c, a_toe - a[0], 0.0)))}
+        # the toes' point masses on the ground: what their weight and their acceleration along it take of
+        # the leg's torque, m_toe r x (a_toe - g), r from the hip to the toe mass at l - delta
+        reach = p.l - compression
+        toe_moment = m_toe * reach * (np.cos(s.gamma) * GRAVITY + np.sin(s.gamma) * a_toe)
         for i in np.flatnonzero(c):
             sigma[f"tau{i}"] = cfg.rear_torque_sigma if i == 0 else cfg.slide_torque_sigma
-            measured[f"tau{i}"] = -s.leg_torque[i]
+            measured[f"tau{i}"] = -s.leg_torque[i] + toe_moment[i]
         if rear == 0:
             sigma["spring"] = cfg.spring_sigma
-            measured["spring"] = dyn.spring_force(p, compression[0]) + self._pair_damping * s.compression_rate[0]
+            measured["spring"] = dyn.spring_force(p, compression[0], s.compression_rate[0])
         return _Rows(tuple(sigma), np.array(list(sigma.values())), np.array(list(measured.values())),
                      p.l - p.toe_radius - compression, np.asarray(s.gamma, dtype=float), p.toe_radius, c, rear,
                      self.direction(s.tail_speed, s.tail_speed_sigma))
@@ -331,7 +336,7 @@ def force_sample(robot: RobotParams, m: Measurement, before: Measurement, motor_
     """
     dt = m.t - before.t
     change6 = np.asarray(m.hip_speed, float) - np.asarray(before.hip_speed, float)
-    leg6 = np.asarray(motor_torque6, float) - leg_inertia(robot) * change6 / dt
+    leg6 = np.asarray(motor_torque6, float) - rotor_armature(robot) * change6 / dt
     gamma = kin.toe_angles(m.pitch, m.pair_angle())
     compression = np.asarray(m.compression, float)
     l_c = robot.l - robot.toe_radius - compression
@@ -339,14 +344,14 @@ def force_sample(robot: RobotParams, m: Measurement, before: Measurement, motor_
         lever = np.abs(l_c / np.sin(gamma)) + robot.toe_radius
     sigma = np.hypot(np.asarray(m.toe_speed_sigma, float), 0.5 * np.abs(kin.pair_mean(change6)) * lever)
     _, e_z = kin.com_from_tail(robot, m.pitch)
-    rate = (compression - np.asarray(before.compression, float)) / dt if before.compression is not None else 0.0
+    rate = compression_rate(m, before)
     first = earlier if earlier is not None and earlier.toe_speed is not None and m.t > earlier.t else before
     toe_acc = (np.asarray(m.toe_speed, float) - np.asarray(first.toe_speed, float)) / (m.t - first.t) \
         if first.toe_speed is not None else np.zeros(3)
     return ForceSample(m.pitch, np.asarray(m.acceleration, float), gamma, leg6.reshape(3, 2).sum(1),
                        np.asarray(m.in_contact, bool), compression, np.asarray(m.toe_speed, float), sigma,
                        float(m.velocity[0] + e_z * m.pitch_rate), float(m.velocity_sigma),
-                       np.nan_to_num(np.broadcast_to(rate, (3,)).astype(float)), np.nan_to_num(toe_acc), float(m.t))
+                       rate, np.nan_to_num(toe_acc), float(m.t))
 
 
 @dataclass(frozen=True)

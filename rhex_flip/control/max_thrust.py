@@ -9,10 +9,14 @@ alone, the rear pair at its motor limit (14).
 T(q) keeps the tail down twice (eq. 15, F_zc >= tail_force_margin): in the
 paper's rigid model, whose toe forces follow the torques at once, and in the
 spring-loaded model (dynamics.spring_loaded), whose touching legs push with
-the force their measured compression stores. The rigid model says where the
-springs settle; the spring-loaded one what they push with now, e.g. when the
-front legs leave the ground and the rear legs, still compressed by Thrust I,
-would lift the tail on their own (docs/CONVENTIONS.md, "Spring-loaded legs").
+what their measured compression and its rate load the springs and dampers
+with. The rigid model says where the springs settle; the spring-loaded one
+what they push with now, e.g. when the front legs leave the ground and the
+rear legs, still compressed by Thrust I, would lift the tail on their own
+(docs/CONVENTIONS.md, "Spring-loaded legs"). That row gives way by
+spring_sigmas of its own error, the measured error of the legs' force
+(FrictionConfig.spring_sigma) carried to F_zc: a torque is cut only for a
+lift the model can tell from its error.
 
 The sliding directions are the paper's operating-region assumptions (front
 four toes backward, rear toes and body forward; Sec. III-G, V-D): RHex
@@ -33,7 +37,10 @@ from rhex_flip.model.params import RobotParams, SurfaceParams
 from rhex_flip.spec import ParameterError, param, validate
 
 from .flip_machine import Measurement, Phase, ThrustCommand
-from .friction_estimate import FrictionEstimate, OnlineFriction
+from .flip_types import compression_rate
+from .friction_estimate import FrictionConfig, FrictionEstimate, OnlineFriction
+
+SPRING_SIGMA = FrictionConfig().spring_sigma   # [N] a pair's spring and damper force against the simulator's
 
 # HipTorque.MODEL_* and ACTIVE_* values (rhex_flip_msgs/msg/HipTorque.msg).
 MODEL_CODE = {dyn.Contact.FREE: 1, dyn.Contact.SLIDING: 2, dyn.Contact.STUCK_REAR: 3}
@@ -58,6 +65,10 @@ class MaxThrustConfig:
     spring_aware: bool = param(
         True, "keep the tail down also with the legs' measured spring forces (false: the paper's rigid model "
         "alone, whose tail constraint the compliant legs defeat)")
+    spring_sigmas: float = param(
+        3.0, "the spring-loaded tail row gives way by this many sigma of its error, from each touching pair's "
+        "measured spring-force error (FrictionConfig.spring_sigma): within it the model cannot tell a lifting "
+        "tail from a loaded one (0: the row taken as exact)", "", 0.0, 10.0)
     estimate_friction: bool = param(
         False, "fit the toe friction mu_t online during Thrust I (control/friction_estimate.py) and use it in "
         "the LP, instead of the surface file's, once the fit is confident")
@@ -76,12 +87,14 @@ class MaxThrust:
         self.file_surface = surface
         self.online = OnlineFriction(robot, surface) if config.estimate_friction else None
         self.tail_free = False
+        self.before: Measurement | None = None   # the last cycle's measurement (the compression's rate)
 
     def begin(self, m: Measurement, phase: Phase, tail_free: bool = False) -> None:
         self.tail_free = tail_free
 
     def commanded(self, m: Measurement, phase: Phase, motor_torque: np.ndarray) -> None:
         """Feed the online friction fit; once it is confident the LP takes its mu_t."""
+        self.before = m
         if self.online is None:
             return
         self.online.record(m, phase, motor_torque)
@@ -126,7 +139,8 @@ class MaxThrust:
         return self._tail_constraints(lp.thrust_problem(model, lo, hi), m, gamma, active, contact)
 
     def _tail_constraints(self, problem: lp.ThrustProblem, m: Measurement, gamma, active, contact) -> lp.ThrustProblem:
-        """F_zc >= margin in the rigid model and, with the tail down, in the spring-loaded one."""
+        """F_zc >= margin in the rigid model and, with the tail down, in the spring-loaded one, the latter less
+        spring_sigmas times its 1-sigma: SPRING_SIGMA per touching pair through dF_zc/dC_i."""
         if "F_zc>=0" not in problem.names:
             return problem
         g0 = problem.g0.copy()
@@ -134,9 +148,13 @@ class MaxThrust:
         if not self.cfg.spring_aware or self.tail_free or m.compression is None:
             return replace(problem, g0=g0)
         touching = np.asarray(m.in_contact, dtype=bool) | active
-        spring = dyn.spring_loaded(self.robot, self.surface, m.pitch, m.pitch_rate, gamma, touching,
-                                   np.nan_to_num(m.compression), contact is dyn.Contact.STUCK_REAR)
+        compression, stuck = np.nan_to_num(m.compression), contact is dyn.Contact.STUCK_REAR
+        spring = dyn.spring_loaded(self.robot, self.surface, m.pitch, m.pitch_rate, gamma, touching, compression,
+                                   stuck, compression_rate=compression_rate(m, self.before))
         offset, gain = spring.row("F_zc")
         gain = np.where(problem.fixed, 0.0, gain)   # torques fixed at 0 (legs in flight, passive legs) add nothing
-        return replace(problem, G=np.vstack((problem.G, gain)), g0=np.append(g0, offset - self.cfg.tail_force_margin),
+        per_spring = dyn.tail_force_per_spring(self.robot, self.surface, m.pitch, m.pitch_rate, gamma, touching,
+                                               compression, stuck)
+        give = self.cfg.spring_sigmas * SPRING_SIGMA * float(np.linalg.norm(per_spring))
+        return replace(problem, G=np.vstack((problem.G, gain)), g0=np.append(g0, offset + give - self.cfg.tail_force_margin),
                        names=problem.names + ("F_zc,spring>=0",))

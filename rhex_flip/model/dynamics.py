@@ -30,6 +30,7 @@ import numpy as np
 from rhex_flip.spec import ParameterError, check, vector
 
 from . import kinematics as kin
+from . import legs as leg_model
 from .params import RobotParams, SurfaceParams, check_params
 
 
@@ -312,19 +313,28 @@ def pair_stiffness(robot: RobotParams) -> float:
     return robot.motors_per_pair * robot.leg_stiffness
 
 
-def spring_force(robot: RobotParams, compression: float) -> float:
-    """[N] the radial force C = n k max(delta, 0) a pair's compressed legs carry (a leg pushes, never pulls)."""
-    return pair_stiffness(robot) * max(float(compression), 0.0)
+def pair_damping(robot: RobotParams) -> float:
+    """[N s/m] a leg pair's radial damping: n legs of legs.leg_damping side by side."""
+    return robot.motors_per_pair * leg_model.leg_damping(robot)
+
+
+def spring_force(robot: RobotParams, compression: float, rate: float = 0.0) -> float:
+    """[N] the radial force C = n (k delta + c delta_dot) a pair's compressed legs carry on the ground: spring
+    and damper (model/legs.py), never pulling (a leg that extends faster than its damper lets go lifts off)."""
+    if not compression > 0.0:
+        return 0.0
+    return max(pair_stiffness(robot) * float(compression) + pair_damping(robot) * float(rate), 0.0)
 
 
 def spring_loaded(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, gamma, in_contact, compression,
-                  stuck_rear: bool, sliding: Sliding = OPERATING_REGION) -> Affine:
+                  stuck_rear: bool, sliding: Sliding = OPERATING_REGION, compression_rate=None) -> Affine:
     """The tail-down body with each touching leg's spring force known: [alpha_dd, F_zc, y_t_dd](tau).
 
     The rigid models above let the toe forces take whatever value the rigid
     chain needs; RHex's legs are 1900 N/m springs that carry, at any instant,
-    the radial force C_i = n k max(delta_i, 0) of their compression delta_i
-    (n motors per pair). With C_i given (docs/CONVENTIONS.md, "Spring-loaded
+    with their dampers the radial force C_i = n (k delta_i + c delta_dot_i) of
+    their compression delta_i and its rate (spring_force; n motors per pair;
+    compression_rate None: at rest). With C_i given (docs/CONVENTIONS.md, "Spring-loaded
     legs"), a massless leg whose round toe is
     - stuck: takes the ground force G from C_i and the hip torque tau_i,
           sin g G_z - cos g G_y = C_i,
@@ -340,46 +350,75 @@ def spring_loaded(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, 
     Legs not in contact carry nothing and their torque does not act (massless
     legs, as in the rigid models).
     """
+    geo = _spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compression, stuck_rear, sliding)
+    m, alpha_dot = robot.m, geo.alpha_dot
+    rate = np.zeros(3) if compression_rate is None else np.nan_to_num(vector("compression_rate", compression_rate, 3))
+    c = np.array([spring_force(robot, x, v) for x, v in zip(geo.delta, rate)]) * geo.on
+    force = geo.unit * c                      # rows: G_z, G_y of each leg at tau = 0
+    m0 = float(np.sum(geo.hy * force[0] - geo.hz * force[1]))
+    mt = geo.hy * geo.per_tau[0] - geo.hz * geo.per_tau[1] - geo.on
+    rhs0 = np.array([force[0].sum() - m * GRAVITY + m * geo.e_z * alpha_dot ** 2, m0])
+    rhst = np.vstack((geo.per_tau[0], mt))
+    x0, xt = geo.inv @ rhs0, geo.inv @ rhst
+    # y_t_dd from the y balance
+    y0 = (force[1].sum() + geo.mu_bar_b * x0[1]) / m + geo.e_z * x0[0] + geo.e_y * alpha_dot ** 2
+    yt = (geo.per_tau[1] + geo.mu_bar_b * xt[1]) / m + geo.e_z * xt[0]
+    return Affine(np.array([x0[0], x0[1], y0]), np.vstack((xt[0], xt[1], yt)), SPRING_NAMES)
+
+
+def tail_force_per_spring(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, gamma, in_contact,
+                          compression, stuck_rear: bool, sliding: Sliding = OPERATING_REGION) -> np.ndarray:
+    """(3,) dF_zc/dC_i of spring_loaded: how much each touching pair's spring force moves the tail's normal
+    force (0 for a pair off the ground); what an error in the measured compression does to that row."""
+    geo = _spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compression, stuck_rear, sliding)
+    rhs = np.vstack((geo.unit[0], geo.hy * geo.unit[0] - geo.hz * geo.unit[1]))
+    return (geo.inv @ rhs)[1] * geo.on
+
+
+@dataclass(frozen=True)
+class _SpringLegs:
+    """spring_loaded's geometry: per leg, its ground force per unit spring force and per unit torque."""
+
+    alpha_dot: float
+    delta: np.ndarray     # (3,) compressions, 0 off the ground
+    on: np.ndarray        # (3,) 1.0 for a touching leg
+    unit: np.ndarray      # (2, 3) G_z, G_y per unit C_i
+    per_tau: np.ndarray   # (2, 3) G_z, G_y per unit tau_i (a stuck rear toe only)
+    hy: np.ndarray        # (3,) the hips from the COM, horizontal
+    hz: np.ndarray        # (3,) ... and vertical
+    e_y: float
+    e_z: float
+    mu_bar_b: float
+    inv: np.ndarray       # (2, 2) the body's [alpha_dd, F_zc] from the vertical and the moment balance
+
+
+def _spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compression, stuck_rear, sliding) -> _SpringLegs:
     alpha, alpha_dot, gamma, contact = _inputs(robot, surface, alpha, alpha_dot, gamma, in_contact, sliding)
     delta = np.nan_to_num(vector("compression", np.where(contact, compression, 0.0), 3, -1.0, 1.0))
     m, I, r = robot.m, robot.I, robot.toe_radius
     ca, sa = math.cos(alpha), math.sin(alpha)
     e_y, e_z = robot.d * ca - robot.h * sa, robot.d * sa + robot.h * ca
     mu_bar_b = -surface.mu_b * sliding.tail
-    # ground forces of each leg, affine in tau: G_z = gz0 + gzt tau_i, G_y = gy0 + gyt tau_i
-    force = np.zeros((2, 3))   # rows: G_z, G_y offsets per leg
-    per_tau = np.zeros((2, 3))
+    unit, per_tau = np.zeros((2, 3)), np.zeros((2, 3))
     for i in range(3):
         if not contact[i]:
             continue
         g = float(gamma[i])
         cg, sg = math.cos(g), math.sin(g)
-        c_i = spring_force(robot, delta[i])
         if i == 0 and stuck_rear:
             l_c = robot.l - r - float(delta[i])
             det = l_c + r * sg
-            force[:, i] = (c_i * (l_c * sg + r) / det, -l_c * cg * c_i / det)
+            unit[:, i] = ((l_c * sg + r) / det, -l_c * cg / det)
             per_tau[:, i] = (-cg / det, -sg / det)
         else:
             mu_bar = -surface.mu_t * sliding.toes[i]
-            gz = c_i / (sg - mu_bar * cg) if abs(sg - mu_bar * cg) > 1e-9 else 0.0
-            force[:, i] = (gz, mu_bar * gz)
+            gz = 1.0 / (sg - mu_bar * cg) if abs(sg - mu_bar * cg) > 1e-9 else 0.0
+            unit[:, i] = (gz, mu_bar * gz)
     d_i = np.asarray(robot.leg_offsets)
-    hy, hz = d_i * ca, d_i * sa
-    on = contact.astype(float)
-    # moment of G about the COM: hy G_z - hz G_y; the motors' reaction -tau on the body
-    m0 = float(np.sum(hy * force[0] - hz * force[1]))
-    mt = hy * per_tau[0] - hz * per_tau[1] - on
     # unknowns x = [alpha_dd, F_zc]:  [m e_y, -1; I, e_y - mu_bar_b e_z] x = rhs
-    A = np.array([[m * e_y, -1.0], [I, e_y - mu_bar_b * e_z]])
-    rhs0 = np.array([force[0].sum() - m * GRAVITY + m * e_z * alpha_dot ** 2, m0])
-    rhst = np.vstack((per_tau[0], mt))
-    inv = np.linalg.inv(A)
-    x0, xt = inv @ rhs0, inv @ rhst
-    # y_t_dd from the y balance
-    y0 = (force[1].sum() + mu_bar_b * x0[1]) / m + e_z * x0[0] + e_y * alpha_dot ** 2
-    yt = (per_tau[1] + mu_bar_b * xt[1]) / m + e_z * xt[0]
-    return Affine(np.array([x0[0], x0[1], y0]), np.vstack((xt[0], xt[1], yt)), SPRING_NAMES)
+    inv = np.linalg.inv(np.array([[m * e_y, -1.0], [I, e_y - mu_bar_b * e_z]]))
+    return _SpringLegs(alpha_dot, delta, contact.astype(float), unit, per_tau, d_i * ca, d_i * sa, e_y, e_z,
+                       mu_bar_b, inv)
 
 
 BUILDERS = {Contact.FREE: free_body, Contact.SLIDING: sliding_toes, Contact.STUCK_REAR: stuck_rear_toe}

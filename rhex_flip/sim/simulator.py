@@ -38,6 +38,14 @@ _ALL_OFF = int(_MOTOR_BITS.sum())
 _Z_X = [5, 3]   # cfrc_ext columns of the world z and x force
 
 
+def rotation_vector(r: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis times angle, |angle| < pi) of the rotation matrix r."""
+    skew = 0.5 * np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    s, c = float(np.linalg.norm(skew)), 0.5 * (float(np.trace(r)) - 1.0)
+    angle = math.atan2(s, c)
+    return skew * (angle / s) if s > 1e-12 else skew
+
+
 @dataclass(frozen=True)
 class Pose:
     """Initial state for reset(). Angles [rad], positions [m], rates [rad/s, m/s].
@@ -131,6 +139,7 @@ class Simulator:
         self._accel_adr = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "accel")]
         self._imu_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "imu")
         self._imu_motion: tuple | None = None  # (world velocity, rotation) of the IMU site at the last sample
+        self._imu_rotation: np.ndarray | None = None  # the IMU site's rotation at the last gyro sample
         # sensordata indices of the toes' (v_x, v_y, w_x, w_y), (6, 4)
         adr = {q: np.array([m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"toe_{q}_{n}")]
                             for n in physical.HIP_NAMES]) for q in ("v", "w")}
@@ -195,6 +204,7 @@ class Simulator:
         self._encoders.reset(d.qpos[self._hip_q])
         self._contact_impulse[:] = d.cfrc_ext[self._contact_bodies][:, _Z_X]
         self._imu_motion = None
+        self._imu_rotation = None
         self._sense(sp.control_period)
         return self.sample()
 
@@ -336,11 +346,27 @@ class Simulator:
         self._imu_motion = (v1, rot)
         return f
 
+    def _body_rate(self, dt: float) -> np.ndarray:
+        """The gyro's true reading: the IMU site's angular velocity in base_link, averaged over the sample
+        period like the accelerometer's (the same MEMS IMU, the same anti-alias filter).
+
+        The average is exact for a rotation about a fixed body axis: the rotation vector of R0^T R1 over
+        dt. On the first sample after reset() the instantaneous reading stands in.
+        """
+        m, d = self.model, self.data
+        rot = d.site_xmat[self._imu_site].reshape(3, 3).copy()
+        if self._imu_rotation is None:
+            w = d.sensordata[self._gyro_adr:self._gyro_adr + 3].copy()
+        else:
+            w = rotation_vector(self._imu_rotation.T @ rot) / dt
+        self._imu_rotation = rot
+        return w
+
     def _sense(self, dt: float) -> None:
         """Sample the sensors at the current state (noise streams advance once per call)."""
         m, d = self.model, self.data
         mujoco.mj_forward(m, d)
-        gyro = self._gyro.measure(d.sensordata[self._gyro_adr:self._gyro_adr + 3].copy(), dt)
+        gyro = self._gyro.measure(self._body_rate(dt), dt)
         lim = self.plant_robot.accel_range
         accel = np.clip(self._accel.measure(self._specific_force(dt), dt), -lim, lim)
         angle, velocity = self._encoders.measure(d.qpos[self._hip_q], dt)

@@ -23,6 +23,7 @@ CLOSED_LOOP = {
     ("toe_stiction_detector", "alpha_dd_jump"): ("contact", "alpha_dd_jump"),
     ("thrust_optimizer", "tail_force_margin"): ("thrust", "tail_force_margin"),
     ("thrust_optimizer", "spring_aware"): ("thrust", "spring_aware"),
+    ("thrust_optimizer", "spring_sigmas"): ("thrust", "spring_sigmas"),
     ("thrust_optimizer", "estimate_friction"): ("thrust", "estimate_friction"),
     ("thrust_optimizer", "fall_time"): ("flip", "fall_time"),
     ("thrust_optimizer", "open_loop.sweep_speed"): ("sweep", "speed"),
