@@ -148,13 +148,10 @@ class MaxThrust:
         if not self.cfg.spring_aware or self.tail_free or m.compression is None:
             return replace(problem, g0=g0)
         touching = np.asarray(m.in_contact, dtype=bool) | active
-        compression, stuck = np.nan_to_num(m.compression), contact is dyn.Contact.STUCK_REAR
-        spring = dyn.spring_loaded(self.robot, self.surface, m.pitch, m.pitch_rate, gamma, touching, compression,
-                                   stuck, compression_rate=compression_rate(m, self.before))
-        offset, gain = spring.row("F_zc")
+        legs = dyn.spring_legs(self.robot, self.surface, m.pitch, m.pitch_rate, gamma, touching,
+                               np.nan_to_num(m.compression), contact is dyn.Contact.STUCK_REAR)
+        offset, gain = legs.loaded(compression_rate(m, self.before)).row("F_zc")
         gain = np.where(problem.fixed, 0.0, gain)   # torques fixed at 0 (legs in flight, passive legs) add nothing
-        per_spring = dyn.tail_force_per_spring(self.robot, self.surface, m.pitch, m.pitch_rate, gamma, touching,
-                                               compression, stuck)
-        give = self.cfg.spring_sigmas * SPRING_SIGMA * float(np.linalg.norm(per_spring))
+        give = self.cfg.spring_sigmas * SPRING_SIGMA * float(np.linalg.norm(legs.tail_force_per_spring()))
         return replace(problem, G=np.vstack((problem.G, gain)), g0=np.append(g0, offset + give - self.cfg.tail_force_margin),
                        names=problem.names + ("F_zc,spring>=0",))

@@ -350,38 +350,27 @@ def spring_loaded(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, 
     Legs not in contact carry nothing and their torque does not act (massless
     legs, as in the rigid models).
     """
-    geo = _spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compression, stuck_rear, sliding)
-    m, alpha_dot = robot.m, geo.alpha_dot
-    rate = np.zeros(3) if compression_rate is None else np.nan_to_num(vector("compression_rate", compression_rate, 3))
-    c = np.array([spring_force(robot, x, v) for x, v in zip(geo.delta, rate)]) * geo.on
-    force = geo.unit * c                      # rows: G_z, G_y of each leg at tau = 0
-    m0 = float(np.sum(geo.hy * force[0] - geo.hz * force[1]))
-    mt = geo.hy * geo.per_tau[0] - geo.hz * geo.per_tau[1] - geo.on
-    rhs0 = np.array([force[0].sum() - m * GRAVITY + m * geo.e_z * alpha_dot ** 2, m0])
-    rhst = np.vstack((geo.per_tau[0], mt))
-    x0, xt = geo.inv @ rhs0, geo.inv @ rhst
-    # y_t_dd from the y balance
-    y0 = (force[1].sum() + geo.mu_bar_b * x0[1]) / m + geo.e_z * x0[0] + geo.e_y * alpha_dot ** 2
-    yt = (geo.per_tau[1] + geo.mu_bar_b * xt[1]) / m + geo.e_z * xt[0]
-    return Affine(np.array([x0[0], x0[1], y0]), np.vstack((xt[0], xt[1], yt)), SPRING_NAMES)
+    return spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compression, stuck_rear,
+                       sliding).loaded(compression_rate)
 
 
 def tail_force_per_spring(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, gamma, in_contact,
                           compression, stuck_rear: bool, sliding: Sliding = OPERATING_REGION) -> np.ndarray:
-    """(3,) dF_zc/dC_i of spring_loaded: how much each touching pair's spring force moves the tail's normal
-    force (0 for a pair off the ground); what an error in the measured compression does to that row."""
-    geo = _spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compression, stuck_rear, sliding)
-    rhs = np.vstack((geo.unit[0], geo.hy * geo.unit[0] - geo.hz * geo.unit[1]))
-    return (geo.inv @ rhs)[1] * geo.on
+    """(3,) dF_zc/dC_i of spring_loaded (SpringLegs.tail_force_per_spring)."""
+    return spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compression, stuck_rear,
+                       sliding).tail_force_per_spring()
 
 
 @dataclass(frozen=True)
-class _SpringLegs:
-    """spring_loaded's geometry: per leg, its ground force per unit spring force and per unit torque."""
+class SpringLegs:
+    """spring_loaded's body and legs at one state: each touching leg's ground force per unit spring force and
+    per unit torque, and the body's balances; loaded() adds the legs' forces, tail_force_per_spring() says
+    what each leg's force does to the tail's."""
 
+    robot: RobotParams
     alpha_dot: float
-    delta: np.ndarray     # (3,) compressions, 0 off the ground
-    on: np.ndarray        # (3,) 1.0 for a touching leg
+    delta: tuple          # (3,) compressions, 0 off the ground
+    on: tuple             # (3,) touching
     unit: np.ndarray      # (2, 3) G_z, G_y per unit C_i
     per_tau: np.ndarray   # (2, 3) G_z, G_y per unit tau_i (a stuck rear toe only)
     hy: np.ndarray        # (3,) the hips from the COM, horizontal
@@ -389,24 +378,49 @@ class _SpringLegs:
     e_y: float
     e_z: float
     mu_bar_b: float
-    inv: np.ndarray       # (2, 2) the body's [alpha_dd, F_zc] from the vertical and the moment balance
+    inv: np.ndarray       # (2, 2) [alpha_dd, F_zc] from the vertical and the moment balance
+
+    def loaded(self, compression_rate=None) -> Affine:
+        """[alpha_dd, F_zc, y_t_dd](tau) with each touching pair pushing spring_force(delta_i, delta_dot_i)
+        (compression_rate None: at rest)."""
+        p, alpha_dot = self.robot, self.alpha_dot
+        rate = (0.0, 0.0, 0.0) if compression_rate is None else vector("compression_rate", compression_rate, 3).tolist()
+        force = self.unit * np.array([spring_force(p, d, v) if on else 0.0 for d, v, on in zip(self.delta, rate, self.on)])
+        m = p.m
+        on = np.array(self.on, dtype=float)
+        m0 = float(np.sum(self.hy * force[0] - self.hz * force[1]))
+        mt = self.hy * self.per_tau[0] - self.hz * self.per_tau[1] - on
+        rhs0 = np.array([force[0].sum() - m * GRAVITY + m * self.e_z * alpha_dot ** 2, m0])
+        x0, xt = self.inv @ rhs0, self.inv @ np.vstack((self.per_tau[0], mt))
+        # y_t_dd from the y balance
+        y0 = (force[1].sum() + self.mu_bar_b * x0[1]) / m + self.e_z * x0[0] + self.e_y * alpha_dot ** 2
+        yt = (self.per_tau[1] + self.mu_bar_b * xt[1]) / m + self.e_z * xt[0]
+        return Affine(np.array([x0[0], x0[1], y0]), np.vstack((xt[0], xt[1], yt)), SPRING_NAMES)
+
+    def tail_force_per_spring(self) -> np.ndarray:
+        """(3,) dF_zc/dC_i: how much each touching pair's radial force moves the tail's normal force (0 for a
+        pair off the ground); what an error in its measured compression does to that row."""
+        rhs = np.vstack((self.unit[0], self.hy * self.unit[0] - self.hz * self.unit[1]))
+        return (self.inv @ rhs)[1] * np.array(self.on, dtype=float)
 
 
-def _spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compression, stuck_rear, sliding) -> _SpringLegs:
+def spring_legs(robot: RobotParams, surface: SurfaceParams, alpha, alpha_dot, gamma, in_contact, compression,
+                stuck_rear: bool, sliding: Sliding = OPERATING_REGION) -> SpringLegs:
+    """The geometry of spring_loaded at one state (its inputs checked)."""
     alpha, alpha_dot, gamma, contact = _inputs(robot, surface, alpha, alpha_dot, gamma, in_contact, sliding)
-    delta = np.nan_to_num(vector("compression", np.where(contact, compression, 0.0), 3, -1.0, 1.0))
+    on = tuple(bool(x) for x in contact.tolist())
+    delta = tuple(vector("compression", np.where(contact, compression, 0.0), 3, -1.0, 1.0).tolist())
     m, I, r = robot.m, robot.I, robot.toe_radius
     ca, sa = math.cos(alpha), math.sin(alpha)
     e_y, e_z = robot.d * ca - robot.h * sa, robot.d * sa + robot.h * ca
     mu_bar_b = -surface.mu_b * sliding.tail
     unit, per_tau = np.zeros((2, 3)), np.zeros((2, 3))
-    for i in range(3):
-        if not contact[i]:
+    for i, g in enumerate(gamma.tolist()):
+        if not on[i]:
             continue
-        g = float(gamma[i])
         cg, sg = math.cos(g), math.sin(g)
         if i == 0 and stuck_rear:
-            l_c = robot.l - r - float(delta[i])
+            l_c = robot.l - r - delta[i]
             det = l_c + r * sg
             unit[:, i] = ((l_c * sg + r) / det, -l_c * cg / det)
             per_tau[:, i] = (-cg / det, -sg / det)
@@ -416,9 +430,10 @@ def _spring_legs(robot, surface, alpha, alpha_dot, gamma, in_contact, compressio
             unit[:, i] = (gz, mu_bar * gz)
     d_i = np.asarray(robot.leg_offsets)
     # unknowns x = [alpha_dd, F_zc]:  [m e_y, -1; I, e_y - mu_bar_b e_z] x = rhs
-    inv = np.linalg.inv(np.array([[m * e_y, -1.0], [I, e_y - mu_bar_b * e_z]]))
-    return _SpringLegs(alpha_dot, delta, contact.astype(float), unit, per_tau, d_i * ca, d_i * sa, e_y, e_z,
-                       mu_bar_b, inv)
+    a11, a12, a21, a22 = m * e_y, -1.0, I, e_y - mu_bar_b * e_z
+    det = a11 * a22 - a12 * a21
+    inv = np.array([[a22, -a12], [-a21, a11]]) / det
+    return SpringLegs(robot, alpha_dot, delta, on, unit, per_tau, d_i * ca, d_i * sa, e_y, e_z, mu_bar_b, inv)
 
 
 BUILDERS = {Contact.FREE: free_body, Contact.SLIDING: sliding_toes, Contact.STUCK_REAR: stuck_rear_toe}
