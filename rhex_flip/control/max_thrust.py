@@ -152,6 +152,8 @@ class MaxThrust:
                                np.nan_to_num(m.compression), contact is dyn.Contact.STUCK_REAR)
         offset, gain = legs.loaded(compression_rate(m, self.before)).row("F_zc")
         gain = np.where(problem.fixed, 0.0, gain)   # torques fixed at 0 (legs in flight, passive legs) add nothing
-        give = self.cfg.spring_sigmas * SPRING_SIGMA * float(np.linalg.norm(legs.tail_force_per_spring()))
-        return replace(problem, G=np.vstack((problem.G, gain)), g0=np.append(g0, offset + give - self.cfg.tail_force_margin),
+        sigmas = self.cfg.spring_sigmas
+        give = sigmas * SPRING_SIGMA * float(np.linalg.norm(legs.tail_force_per_spring())) if sigmas else 0.0
+        return replace(problem, G=np.vstack((problem.G, gain)),
+                       g0=np.append(g0, offset + give - self.cfg.tail_force_margin),
                        names=problem.names + ("F_zc,spring>=0",))

@@ -384,8 +384,9 @@ class SpringLegs:
         """[alpha_dd, F_zc, y_t_dd](tau) with each touching pair pushing spring_force(delta_i, delta_dot_i)
         (compression_rate None: at rest)."""
         p, alpha_dot = self.robot, self.alpha_dot
-        rate = (0.0, 0.0, 0.0) if compression_rate is None else vector("compression_rate", compression_rate, 3).tolist()
-        force = self.unit * np.array([spring_force(p, d, v) if on else 0.0 for d, v, on in zip(self.delta, rate, self.on)])
+        rate = (0.0,) * 3 if compression_rate is None else vector("compression_rate", compression_rate, 3).tolist()
+        # delta is 0 off the ground, so those legs push nothing
+        force = self.unit * np.array([spring_force(p, d, v) for d, v in zip(self.delta, rate)])
         m = p.m
         on = np.array(self.on, dtype=float)
         m0 = float(np.sum(self.hy * force[0] - self.hz * force[1]))
