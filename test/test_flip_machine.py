@@ -75,6 +75,30 @@ def test_pose_i_timeout_aborts():
     assert fm.phase == Phase.ABORTED and "Pose I" in fm.result().message
 
 
+def test_a_first_attempt_leaves_pose_i_only_with_the_body_at_rest():
+    """Legs that start away from Pose I can drop the body onto its tail as they swing: Pose II waits until
+    the body rests (the attitude estimator's rest, which re-levels its pitch), then goes on at once."""
+    fm = started()
+    phi = np.repeat(fm.a.pose_i, 2)
+    t = 0.0
+    for _ in range(50):                              # legs at Pose I, the body still rocking from the drop
+        fm.step(meas(t := t + 0.002, 0.02, 0.5, phi=phi))
+        assert fm.phase == Phase.POSE_I
+    rest = Measurement(t + 0.002, 0.0, 0.5, 0.0, phi, np.zeros(6), 24.0, np.ones(3, bool), False, at_rest=True)
+    fm.step(rest)                                    # the estimator's rest, not the pitch rate, decides
+    assert fm.phase == Phase.POSE_II
+
+
+def test_a_first_attempt_whose_body_never_rests_in_pose_i_ends():
+    fm = started()
+    phi = np.repeat(fm.a.pose_i, 2)
+    t = 0.0
+    while not fm.done and t < 10.0:
+        fm.step(meas(t := t + 0.002, 0.02, 0.5 if int(t / 0.1) % 2 else -0.5, phi=phi))
+    assert fm.phase == Phase.ABORTED and "not at rest" in fm.result().message and fm.result().thrusts == 0
+    assert t == pytest.approx(fm.cfg.pose_timeout + fm.cfg.phase_timeout, abs=0.005)
+
+
 def test_thrust_phases_ascent_apex_descent_collision_fallback():
     pol = FakePolicy()
     fm = started(pol, FlipConfig(max_thrusts=5))

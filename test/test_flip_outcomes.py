@@ -13,6 +13,7 @@ import functools
 import numpy as np
 import pytest
 
+from rhex_flip.model.dynamics import GRAVITY
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.closed_loop import run_flip
 from rhex_flip.control.flip_types import Phase
@@ -164,12 +165,15 @@ def test_a_new_goal_flips_from_legs_left_anywhere_by_a_fall(k):
 
     Pose I swings each leg with its toe overhead (kinematics.swing_through_air): the shorter
     way round, a toe resting on the far side levered the body nose-down past the abort limit.
-    The flip is asked for, not one thrust: the drop onto the tail in Pose I leaves the pitch estimate a few
-    mrad off when Thrust I starts, and about one such start in five needs the pumping (docs/MEASUREMENTS.md,
-    "The legs' dampers and the row's error").
+    The swing may drop the body onto its tail; Pose II waits for the estimator's rest, which re-levels the
+    pitch, so that Thrust I starts from rest as a nominal start does and flips in one thrust.
     """
     hips = np.random.default_rng(100 + k).uniform(-np.pi, np.pi, 6)
     log = run_flip(R, load_surface("linoleum"), SP, seed=1, t_max=5.0, start_pose=Pose(hip_angles=hips))
-    posing = np.isin(log.array("phase"), (2, 3))  # POSE_I, POSE_II
+    phase = log.array("phase")
+    posing = np.isin(phase, (Phase.POSE_I, Phase.POSE_II))
     assert log.array("pitch")[posing].min() > -0.1, hips
-    assert log.success, (hips, log.message)
+    first = np.flatnonzero(phase == Phase.THRUST_I)[0]
+    # at rest, within the accelerometer's bias-limited tilt (accel_bias_sigma / g, 5 mrad) of the truth
+    assert abs(log.array("est_pitch")[first] - log.array("pitch")[first]) < R.accel_bias_sigma / GRAVITY, hips
+    assert log.success and log.thrusts == 1, (hips, log.message)

@@ -55,7 +55,7 @@ class FlipConfig:
                                     "energy in premature contact", "m", 0.0, 0.1)
     #   Clear of the ground while the front legs compress (paper Sec. V-E: their premature contact
     #   during compression does negative work); they reach down again on decompression.
-    descent_gain: float = param(0.5, "share of leg_kp, leg_kd during the fall (and the retry's Pose I); high "
+    descent_gain: float = param(0.5, "share of leg_kp, leg_kd during the fall and in Pose I; high "
                                 "gains yank whirling legs and take pitch momentum from the body", "-", 0.0, 2.0)
     #   The legs whirling from the thrust are brought to the pre-impact pose gently, since their reaction
     #   torque on the body speeds up the fall (paper Sec. V-E, the "sharp drops" after each thrust).
@@ -290,24 +290,27 @@ class FlipMachine:
         target = np.repeat(a.pose_i, 2)
         err = np.abs(kin.wrap(target - m.hip_angle))
         settling = a.retry == SETTLING
+        still = m.at_rest if m.at_rest is not None else abs(m.pitch_rate) < cfg.rest_rate
         if settling:   # wait for the body to rest, and the estimator with it: its pitch integrated the
             # gyro's residual bias through the whole attempt (0.03 rad seen) and is re-levelled at rest
-            still = m.at_rest if m.at_rest is not None else abs(m.pitch_rate) < cfg.rest_rate
             a.rest_since = (m.t if a.rest_since is None else a.rest_since) if still else None
-        settled = not settling or (a.rest_since is not None and m.t - a.rest_since >= cfg.settle_time - 1e-9)
+            settled = a.rest_since is not None and m.t - a.rest_since >= cfg.settle_time - 1e-9
+        else:   # a first attempt thrusts from rest too: legs that start away from Pose I may drop the body
+            settled = still
         posed = bool(np.all(err < cfg.pose_tolerance))
         if posed and settled:
             self._enter(Phase.POSE_II, m.t)
             return self._on_pose_ii(m)
-        limit = cfg.pose_timeout + (cfg.phase_timeout if settling else 0.0)   # the retry: also the fall's rest
+        limit = cfg.pose_timeout + (cfg.phase_timeout if settling or posed else 0.0)   # ... and the rest after
         if m.t - a.t_phase > limit:
             a.message = (f"Pose I not reached in {limit:g} s (max error {err.max():.2f} rad)" if not posed else
-                         f"not at rest on the back {limit:g} s after the fall: no retry")
+                         f"not at rest on the back {limit:g} s after the fall: no retry" if settling else
+                         f"Pose I reached, but the body not at rest {limit:g} s after it began")
             self._enter(Phase.ABORTED, m.t)
-        # The retry's legs swing at the fall's gentle gains: at full gains the leg PD limit-cycles from ~8 ms
-        # of sensor latency on (docs/MEASUREMENTS.md, "The tail-free retry").
-        gain = cfg.descent_gain if settling else 1.0
-        return self._pd(m, target, err=kin.swing_through_air(m.pitch, m.hip_angle, target), gain=gain), None
+        # The legs swing at the fall's gentle gains: at full gains the leg PD limit-cycles from ~8 ms of sensor
+        # latency on, and the body never rests (docs/MEASUREMENTS.md, "The tail-free retry", "Pose I from rest").
+        return self._pd(m, target, err=kin.swing_through_air(m.pitch, m.hip_angle, target),
+                        gain=cfg.descent_gain), None
 
     def _on_pose_ii(self, m):
         # Press the toes into the ground: the compliant legs take up their slack,
