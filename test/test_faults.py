@@ -198,7 +198,7 @@ def test_carpet_flips_on_a_21_volt_battery(tmp_path):
     runs = [run_trial(TrialOptions(surface="carpet", seed=seed, single_process=True, bag=str(tmp_path / f"s{seed}"),
                                    after_flip=0.3, overrides={"rhex_sim": dict(FAULTS["battery_21V"])}))
             for seed in (1, 2)]
-    assert all(s.success and s.thrusts >= 2 for s in runs), [(s.message, s.thrusts) for s in runs]
+    assert all(s.success and s.thrusts >= 2 and s.retried for s in runs), [(s.message, s.thrusts) for s in runs]
     assert all(s.tail_lift_max > 0.010 for s in runs), [s.tail_lift_max for s in runs]   # the retry's, not hidden
 
 

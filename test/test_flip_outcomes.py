@@ -107,8 +107,7 @@ def test_a_weak_battery_flips_carpet_by_the_tail_free_retry():
         phase, thrusts = lg.array("phase"), lg.array("thrusts")
         tail_down_part = np.where(thrusts < lg.thrusts, phase, 0)
         lift_before = metrics.tail_lift_max(R, tail_down_part, lg.array("pitch"), lg.array("z"))
-        retried = np.any((phase == int(Phase.POSE_II)) & (thrusts >= 1))   # posed again after a thrust
-        assert lg.success and lg.thrusts >= 2 and retried, outcome(lg)
+        assert lg.success and lg.thrusts >= 2 and metrics.log_figures(R, lg)["retried"], outcome(lg)
         assert lift_before <= TAIL_DOWN < tail_lift(lg), (lift_before, outcome(lg))
 
 

@@ -81,13 +81,16 @@ def test_summary_counts_failed_runs_apart_and_thrusts_over_reported_flips():
         {"scenario": "carpet", "seed": 1, "success": True, "thrusts": 1, "max_pitch": 1.4, "flip_time": 0.5,
          "tail_lift_max": 0.004, "stick_delay": 0.010, "thrust_apex": [1.4], "thrust_peak_energy": [19.0],
          "wall_time": 3.0, "error": None},
-        {"scenario": "carpet", "seed": 2, "success": True, "thrusts": 3, "max_pitch": 1.5, "flip_time": 2.5,
+        {"scenario": "carpet", "seed": 2, "success": True, "thrusts": 3, "retried": True, "max_pitch": 1.5,
+         "flip_time": 2.5,
          "tail_lift_max": 0.030, "stick_delay": -0.050, "thrust_apex": [0.7, 0.8, 1.5],
          "thrust_peak_energy": [12.0, 14.0, 19.0], "wall_time": 3.0, "error": None},
-        {"scenario": "carpet", "seed": 3, "success": True, "thrusts": 1, "max_pitch": 1.6, "flip_time": 0.6,
+        {"scenario": "carpet", "seed": 3, "success": True, "thrusts": 1, "retried": False, "max_pitch": 1.6,
+         "flip_time": 0.6,
          "tail_lift_max": 0.008, "stick_delay": 0.020, "thrust_apex": [1.6], "thrust_peak_energy": [20.0],
          "wall_time": 3.0, "error": None},
-        {"scenario": "carpet", "seed": 4, "success": False, "thrusts": 5, "max_pitch": 0.7, "flip_time": None,
+        {"scenario": "carpet", "seed": 4, "success": False, "thrusts": 5, "retried": True, "max_pitch": 0.7,
+         "flip_time": None,
          "tail_lift_max": None, "stick_delay": None, "thrust_apex": [], "thrust_peak_energy": [],
          "wall_time": 3.0, "error": None},
         {"scenario": "carpet", "seed": 5, "error": "TrialError: boom", "wall_time": 1.0},
@@ -104,11 +107,13 @@ def test_summary_counts_failed_runs_apart_and_thrusts_over_reported_flips():
     assert row["flip_time_mean"] == pytest.approx(4.3 / 4)
     assert (row["tail_down"], row["tail_known"]) == (2, 4) and row["tail_lift_median"] == pytest.approx(0.010)
     assert row["one_thrust_tail_down"] == 2          # seeds 1 and 3: flipped, 1 thrust, tail <= 10 mm
+    # of the successes, seed 2 took the retry, seed 3 did not, seed 1's record (an older trials.jsonl) does not say
+    assert (row["flipped_by_retry"], row["retry_known"]) == (1, 2)
     assert (row["stick_on_time"], row["stick_known"]) == (2, 4) and row["stick_delay_min"] == pytest.approx(-0.05)
     assert row["apex_1"] == pytest.approx((1.4 + 0.7 + 1.6 + 1.45) / 4) and row["apex_3"] == pytest.approx(1.5)
     assert row["mu_t"] == 0.7 and row["paper_success"] == "100 %"
     md = sweep_table.markdown([row], [1, 2, 3, 4, 5, 6])
-    assert ("| carpet | 0.7 | 5, 1 could not run | 60 % (3/5) | 2/5 | 1 (1-3) | 10 (30), 2/4 <= 10 "
+    assert ("| carpet | 0.7 | 5, 1 could not run | 60 % (3/5) | 2/5 | 1/2 | 1 (1-3) | 10 (30), 2/4 <= 10 "
             "| +15 (-50..+40), 2/4 in 0-30 | 1.29 / 0.80 / 1.50 | 17.2 / 14.0 / 19.0 | 1.33 ± 0.32 "
             "| 1.075 ± 0.826 |") in md
 

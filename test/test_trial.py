@@ -47,7 +47,7 @@ def linoleum_trial(tmp_path_factory):
 def test_linoleum_model_based_flips_in_one_thrust_with_the_tail_down(linoleum_trial):
     s = linoleum_trial
     assert s.success, s.message
-    assert s.thrusts == 1 and len(s.thrust_apex) == 1
+    assert s.thrusts == 1 and len(s.thrust_apex) == 1 and s.retried is False
     assert 1.37 < s.max_pitch < 1.5 and abs(s.max_pitch - 1.4234) > 1e-4   # the truth's, not the FLIPPED threshold
     assert s.tail_lift_max <= 0.010 and 0.0 <= s.stick_delay <= 0.030
 

@@ -16,7 +16,7 @@ from rhex_flip.control.max_thrust import MODEL_CODE
 from rhex_flip.model.dynamics import Contact
 from rhex_flip.model.params import RobotParams
 
-FLIPPED, IDLE = Phase.FLIPPED, Phase.IDLE
+FLIPPED, IDLE, POSE_II = Phase.FLIPPED, Phase.IDLE, Phase.POSE_II
 STUCK_MODEL = MODEL_CODE[Contact.STUCK_REAR]   # HipTorque.contact_model of the stuck-toe model
 TAIL_DOWN = 0.010             # [m] a tail corner up no more than this during the thrusts counts as down (the
 #   bound the results hold the paper's "the tail remains in contact" to: a tenth of the body height 2h)
@@ -123,6 +123,12 @@ def thrust_summaries(phase, thrusts, pitch, energy) -> list[dict]:
     return out
 
 
+def retried(phase, thrusts) -> bool:
+    """Whether the attempt posed again after a thrust: the tail-free retry (FlipConfig.tail_free_retry), the
+    one way back to Pose II within an attempt (a new attempt starts with no thrusts)."""
+    return bool(np.any((np.asarray(phase) == POSE_II) & (np.asarray(thrusts) >= 1)))
+
+
 def finite_or_none(x) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
@@ -131,7 +137,7 @@ def log_figures(robot: RobotParams, log) -> dict:
     """The trial summary's measured figures of a closed-loop run (closed_loop.TrialLog)."""
     a = log.array
     per = thrust_summaries(a("phase"), a("thrusts"), a("pitch"), a("energy"))
-    return dict(success=bool(log.success), thrusts=int(log.thrusts),
+    return dict(success=bool(log.success), thrusts=int(log.thrusts), retried=retried(a("phase"), a("thrusts")),
                 max_pitch=max_pitch_until_flip(a("phase"), a("pitch")),
                 flip_time=finite_or_none(log.flip_time), message=log.message,
                 tail_lift_max=tail_lift_max(robot, a("phase"), a("pitch"), a("z")),

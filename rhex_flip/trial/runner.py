@@ -87,6 +87,7 @@ class TrialSummary:
     seed: int
     success: bool = False
     thrusts: int = 0
+    retried: bool | None = None          # the tail-free retry ran (metrics.retried; None: no flip state came)
     max_pitch: float = 0.0               # [rad] (truth) the largest pitch up to FLIPPED; else the controller's
     flip_time: float | None = None
     tail_lift_max: float | None = None   # [m] (truth) the tail corner's largest height during the thrust phases
@@ -273,6 +274,13 @@ class _Client(Node):
                     stick_delay=metrics.stick_delay(t, phase, thrusts, middle, stuck, model == metrics.STUCK_MODEL),
                     thrust_apex=[p["apex"] for p in per], thrust_peak_energy=[p["peak_energy"] for p in per])
 
+    def retried(self) -> bool | None:
+        """Whether the attempt's flip states show the tail-free retry (metrics.retried); None without any."""
+        if not self.states:
+            return None
+        phase, thrusts = (np.array(c) for c in zip(*self.states.values()))
+        return metrics.retried(phase, thrusts)
+
     def upright(self) -> bool | None:
         """Ground truth at the end: the robot lies on its other face (pitch near +-pi)."""
         if not self.truth:
@@ -413,6 +421,7 @@ def _fill_summary(summary: TrialSummary, client: _Client, verdict: _Finished, op
         summary.message += (f" (ground truth of {100 * summary.truth_coverage:.0f} % of the attempt's samples "
                             "reached this process: no figures from it)")
     summary.max_pitch_error = client.pitch_error()
+    summary.retried = client.retried()
     summary.sim_time = max(client.t, 0.0)
     summary.kill = killer.record()
     if client.friction is not None:

@@ -70,6 +70,8 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
             "success_rate": len(flipped) / len(ran) if ran else None, "flipped_reported": len(reported),
             "one_thrust_tail_down": sum(1 for r in flipped if r["thrusts"] == 1
                                         and r.get("tail_lift_max") is not None and r["tail_lift_max"] <= TAIL_DOWN),
+            "flipped_by_retry": sum(1 for r in flipped if r.get("retried")),
+            "retry_known": sum(1 for r in flipped if r.get("retried") is not None),
             "thrusts_mode": mode, "thrusts_min": min(thrusts) if thrusts else None,
             "thrusts_max": max(thrusts) if thrusts else None,
             "thrusts_all_min": min((r["thrusts"] for r in ran), default=None),
@@ -98,7 +100,7 @@ def summarise(records: list[dict], scenarios: list[Scenario]) -> list[dict]:
 
 
 CSV_FIELDS = ("scenario", "surface", "controller", "plant", "fault", "mu_t", "trials", "errors", "successes",
-              "success_rate", "flipped_reported", "one_thrust_tail_down",
+              "success_rate", "flipped_reported", "one_thrust_tail_down", "flipped_by_retry", "retry_known",
               "thrusts_mode", "thrusts_min", "thrusts_max", "thrusts_all_min", "thrusts_all_max",
               "max_pitch_mean", "max_pitch_std", "flip_time_mean", "flip_time_std",
               "tail_lift_median", "tail_lift_max", "tail_down", "tail_known",
@@ -132,6 +134,13 @@ def _thrusts(r) -> str:
     return f"{r['thrusts_mode']}{span}"
 
 
+def _retry(r) -> str:
+    """Successes that took the tail-free retry, of those whose trial says (older trials.jsonl do not)."""
+    if not r.get("retry_known"):
+        return "-"
+    return f"{r['flipped_by_retry']}/{r['retry_known']}"
+
+
 def _tail(r) -> str:
     if r["tail_lift_median"] is None:
         return "-"
@@ -154,7 +163,7 @@ def _per_thrust(r, q, digits) -> str:
 
 def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs: int | None = None,
              sim_params: str | None = None, params=()) -> str:
-    head = ("| scenario | mu_t | trials | success | 1 thrust, tail down | thrusts (mode, range) "
+    head = ("| scenario | mu_t | trials | success | 1 thrust, tail down | by the retry | thrusts (mode, range) "
             "| tail lift [mm]: median (max), down | stick delay [ms]: median (range), on time "
             "| apex per thrust [rad] | peak energy per thrust [J] | max pitch [rad] | flip time [s] "
             "| paper success | paper thrusts | paper note |")
@@ -164,7 +173,8 @@ def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs
         errors = f", {r['errors']} could not run" if r["errors"] else ""
         mu_t = "-" if r["mu_t"] is None else f"{r['mu_t']:g}"
         lines.append(f"| {r['scenario']} | {mu_t} | {r['trials']}{errors} | {rate} "
-                     f"| {r['one_thrust_tail_down']}/{r['trials']} | {_thrusts(r)} | {_tail(r)} | {_stick(r)} "
+                     f"| {r['one_thrust_tail_down']}/{r['trials']} | {_retry(r)} | {_thrusts(r)} | {_tail(r)} "
+                     f"| {_stick(r)} "
                      f"| {_per_thrust(r, 'apex', 2)} | {_per_thrust(r, 'energy', 1)} "
                      f"| {_pm(r['max_pitch_mean'], r['max_pitch_std'])} "
                      f"| {_pm(r['flip_time_mean'], r['flip_time_std'], 3)} "
@@ -176,6 +186,7 @@ def markdown(rows: list[dict], seeds: list[int], wall: float | None = None, jobs
              "floor: the ground is not modelled). Success: the controller reached FLIPPED and the ground truth "
              "lies upright at the end (the model plant stops at the tip-over: FLIPPED). 1 thrust, tail down: "
              f"successes in one thrust with the tail corner never more than {1000 * TAIL_DOWN:.0f} mm up. "
+             "By the retry: successes whose last thrust was the tail-free retry's, from rest on the back. "
              "Thrusts and flip time (goal to FLIPPED) are over the trials that reached FLIPPED. Tail lift: the "
              "tail corner's largest height during the thrust phases (ground truth). Stick delay: the switch to "
              "the stuck-toe model minus the true rear-toe stick in the first thrust (negative: early). Apex and "
