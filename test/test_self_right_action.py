@@ -5,7 +5,7 @@ from action_msgs.msg import GoalStatus
 
 from rhex_flip.trial.graph import InProcessGraph
 from rhex_flip_msgs.action import SelfRight
-from rhex_flip_msgs.msg import FlipState, HipTorque
+from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque
 from ros_helpers import spin_until, start_for_goals, wait_for
 
 
@@ -75,4 +75,35 @@ def test_after_a_flip_and_a_reset_a_second_goal_flips_again():
             assert wait(g, reset.call_async(ResetSim.Request())).success
         assert [r.success for r in results] == [True, True], [r.message for r in results]
         assert est.relevels >= 1
+        node.destroy_node()
+
+
+def test_a_goal_with_the_legs_left_anywhere_thrusts_from_rest_in_one_thrust():
+    """Legs left where a fall put them (rhex_sim/reset with hip angles, the closed-loop test's draw 0, which
+    flipped in three thrusts when Thrust I started before the drop had settled): Pose I swings them back, Pose II
+    waits for the estimator's rest, and the flip takes one thrust."""
+    from rhex_flip_msgs.srv import ResetSim
+    hips = np.random.default_rng(100).uniform(-np.pi, np.pi, 6)
+    with InProcessGraph(surface="linoleum") as g:
+        node = rclpy.create_node("action_test", context=g.context)
+        g.add_node(node)
+        states, attitude = [], []
+        node.create_subscription(FlipState, "rhex/flip_state", states.append, 100)
+        node.create_subscription(Attitude, "rhex/attitude", attitude.append, 100)
+        reset = node.create_client(ResetSim, "rhex_sim/reset")
+        client = start_for_goals(g, node)
+        assert spin_until(g.executor, reset.service_is_ready, 60.0)
+        assert wait(g, reset.call_async(ResetSim.Request(hip_angles=hips.tolist()))).success
+        sim = g.nodes["rhex_sim"]
+        while sim.sim.time < 2.0:                    # at rest, and the start gate's 0.2 s of it
+            g.spin_once(0.01)
+        handle = wait(g, client.send_goal_async(SelfRight.Goal()))
+        assert handle.accepted
+        result = wait(g, handle.get_result_async(), 120.0).result
+        assert result.success and result.thrusts == 1, result.message
+        stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9   # noqa: E731
+        pose_i = next(stamp(s) for s in states if s.phase == FlipState.POSE_I)
+        pose_ii = next(stamp(s) for s in states if s.phase == FlipState.POSE_II)
+        rest_at = {stamp(a): a.at_rest for a in attitude}
+        assert pose_ii > pose_i and rest_at[pose_ii], (pose_i, pose_ii)
         node.destroy_node()
