@@ -13,13 +13,19 @@ def wait(graph, future, timeout=60.0):
     return wait_for(graph.executor, future, timeout)
 
 
+def listen(node, *topics):
+    """One list per (message type, topic) that collects what node receives on it."""
+    inboxes = [[] for _ in topics]
+    for (msg_type, topic), inbox in zip(topics, inboxes):
+        node.create_subscription(msg_type, topic, inbox.append, 100)
+    return inboxes
+
+
 def test_goal_refusal_second_goal_and_cancel_mid_thrust():
     with InProcessGraph(surface="linoleum") as g:
         node = rclpy.create_node("action_test", context=g.context)
         g.add_node(node)
-        torques, states = [], []
-        node.create_subscription(HipTorque, "rhex/hip_torque", torques.append, 100)
-        node.create_subscription(FlipState, "rhex/flip_state", states.append, 100)
+        torques, states = listen(node, (HipTorque, "rhex/hip_torque"), (FlipState, "rhex/flip_state"))
         client = start_for_goals(g, node)
         while not states:
             g.spin_once(0.01)
@@ -87,9 +93,7 @@ def test_a_goal_with_the_legs_left_anywhere_thrusts_from_rest_in_one_thrust():
     with InProcessGraph(surface="linoleum") as g:
         node = rclpy.create_node("action_test", context=g.context)
         g.add_node(node)
-        states, attitude = [], []
-        node.create_subscription(FlipState, "rhex/flip_state", states.append, 100)
-        node.create_subscription(Attitude, "rhex/attitude", attitude.append, 100)
+        states, attitude = listen(node, (FlipState, "rhex/flip_state"), (Attitude, "rhex/attitude"))
         reset = node.create_client(ResetSim, "rhex_sim/reset")
         client = start_for_goals(g, node)
         assert spin_until(g.executor, reset.service_is_ready, 60.0)
