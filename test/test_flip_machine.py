@@ -89,6 +89,20 @@ def test_a_first_attempt_leaves_pose_i_only_with_the_body_at_rest():
     assert fm.phase == Phase.POSE_II
 
 
+def test_a_leg_jolted_off_its_pose_while_the_body_settles_does_not_end_the_wait():
+    """Once posed, Pose I waits for rest up to pose_timeout + phase_timeout, even if the settling body knocks a
+    leg out of its tolerance for a while past pose_timeout."""
+    fm = started()
+    phi = np.repeat(fm.a.pose_i, 2)
+    jolted = phi + np.r_[0.2, np.zeros(5)]
+    t = 0.0
+    while t < fm.cfg.pose_timeout + 0.3:
+        fm.step(meas(t := t + 0.002, 0.02, 0.5, phi=phi if t < 0.5 else jolted))
+        assert fm.phase == Phase.POSE_I, fm.result().message
+    fm.step(meas(t + 0.002, phi=phi))                # back at its pose, the body at rest
+    assert fm.phase == Phase.POSE_II
+
+
 def test_a_first_attempt_whose_body_never_rests_in_pose_i_ends():
     fm = started()
     phi = np.repeat(fm.a.pose_i, 2)

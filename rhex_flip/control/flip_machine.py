@@ -156,6 +156,7 @@ class _Attempt:
     no_contact: int = 0               # consecutive samples of a thrust with no leg touching
     retry: int = NO_RETRY             # the tail-free retry: NO_RETRY, SETTLING or RETRYING
     rest_since: float | None = None   # [s] settling for the retry: at rest since
+    posed: bool = False               # this Pose I has had every leg at its pose (it then waits for rest)
     posing_gaps: int = 0              # gaps over stale_timeout before the first thrust (each restarted the phase)
 
 
@@ -298,10 +299,11 @@ class FlipMachine:
         else:   # a first attempt thrusts from rest too: legs that start away from Pose I may drop the body
             settled = still
         posed = bool(np.all(err < cfg.pose_tolerance))
+        a.posed = a.posed or posed
         if posed and settled:
             self._enter(Phase.POSE_II, m.t)
             return self._on_pose_ii(m)
-        limit = cfg.pose_timeout + (cfg.phase_timeout if settling or posed else 0.0)   # ... and the rest after
+        limit = cfg.pose_timeout + (cfg.phase_timeout if settling or a.posed else 0.0)   # ... and the rest after
         if m.t - a.t_phase > limit:
             a.message = (f"Pose I not reached in {limit:g} s (max error {err.max():.2f} rad)" if not posed else
                          f"not at rest on the back {limit:g} s after the fall: no retry" if settling else
@@ -487,4 +489,5 @@ class FlipMachine:
         self.phase = phase
         self.a.t_phase = t
         self.a.stalled_since, self.a.falling_since, self.a.no_contact = None, None, 0
+        self.a.posed = False
 
