@@ -3,6 +3,7 @@ import numpy as np
 import rclpy
 from action_msgs.msg import GoalStatus
 
+from rhex_flip.nodes.clock_utils import stamp_ns
 from rhex_flip.trial.graph import InProcessGraph
 from rhex_flip_msgs.action import SelfRight
 from rhex_flip_msgs.msg import Attitude, FlipState, HipTorque
@@ -105,9 +106,8 @@ def test_a_goal_with_the_legs_left_anywhere_thrusts_from_rest_in_one_thrust():
         assert handle.accepted
         result = wait(g, handle.get_result_async(), 120.0).result
         assert result.success and result.thrusts == 1, result.message
-        stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9   # noqa: E731
-        pose_i = next(stamp(s) for s in states if s.phase == FlipState.POSE_I)
-        pose_ii = next(stamp(s) for s in states if s.phase == FlipState.POSE_II)
-        rest_at = {stamp(a): a.at_rest for a in attitude}
+        pose_i = next(stamp_ns(s.header.stamp) for s in states if s.phase == FlipState.POSE_I)
+        pose_ii = next(stamp_ns(s.header.stamp) for s in states if s.phase == FlipState.POSE_II)
+        rest_at = {stamp_ns(a.header.stamp): a.at_rest for a in attitude}
         assert pose_ii > pose_i and rest_at[pose_ii], (pose_i, pose_ii)
         node.destroy_node()
