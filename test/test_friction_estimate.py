@@ -24,14 +24,15 @@ from rhex_flip.trial.runner import TrialOptions
 
 ROBOT = load_robot()
 LINO = load_surface("linoleum")
+EXACT = FrictionConfig(mass_sigma=0.0, resistance_sigma=0.0, stiffness_sigma=0.0)   # the constants taken as exact
 
 
-def synthetic(rng, mu, mu_b=LINO.mu_b, noise=0.0, forces=False):
+def synthetic(rng, mu, mu_b=LINO.mu_b, noise=0.0, forces=False, robot=ROBOT):
     """A Thrust I sample built from the fit's own relations at toe friction mu: middle and front toes sliding
     backward and speeding up, the rear toe stuck under its spring and damper, the tail sliding forward; the
     legs' torques and the body's acceleration what the ground forces leave after the toes' masses took
-    theirs."""
-    p = ROBOT
+    theirs (robot: the constants that made it)."""
+    p = robot
     r, n = p.toe_radius, p.motors_per_pair
     m_toe = n * legs.leg_masses(p)[1]        # a pair's toes
     gamma = np.array([rng.uniform(0.6, 1.3), rng.uniform(0.3, 1.0), rng.uniform(0.3, 1.0)])
@@ -75,12 +76,37 @@ def test_every_row_holds_for_the_ground_forces_that_made_the_sample():
 @pytest.mark.parametrize("mu", [0.25, 0.39, 0.7, 1.1])
 def test_samples_that_obey_the_relations_give_back_their_friction(mu):
     rng = np.random.default_rng(3)
-    fit = FrictionEstimator(ROBOT, LINO)
+    fit, exact = FrictionEstimator(ROBOT, LINO), FrictionEstimator(ROBOT, LINO, EXACT)
     for _ in range(20):
-        assert fit.update(synthetic(rng, mu, noise=0.05))
-    e = fit.estimate()
-    assert e.mu_t == pytest.approx(mu, abs=0.02) and e.samples == 20   # noise 0.05 m/s^2 and N m per sample
-    assert 0.0 < e.sigma < 0.02 and e.confident
+        sample = synthetic(rng, mu, noise=0.05)
+        assert fit.update(sample) and exact.update(sample)
+    e, x = fit.estimate(), exact.estimate()
+    assert x.mu_t == pytest.approx(mu, abs=0.02) and x.samples == 20   # noise 0.05 m/s^2 and N m per sample
+    assert 0.0 < x.sigma < 0.02 and x.confident and x.constants_sigma == 0.0
+    # the constants' uncertainty moves nothing but the sigma, in quadrature with the noise's
+    assert e.mu_t == pytest.approx(x.mu_t, rel=1e-12) and e.constants_sigma > 3.0 * x.sigma
+    assert e.sigma == pytest.approx(math.hypot(x.sigma, e.constants_sigma), rel=1e-12)
+
+
+@pytest.mark.parametrize("constant", ["m", "leg_stiffness"])
+def test_a_constant_one_sigma_off_biases_the_fit_by_about_its_share_of_the_sigma(constant):
+    """Samples of a robot whose mass (or leg stiffness) is one of its sigma off the fit's constants: the
+    estimate is off by at most the constants' sigma and within twice its own; for the mass, far outside the
+    noise's sigma, which cannot see a bias every sample shares."""
+    rng = np.random.default_rng(7)
+    relative = FrictionConfig().constant_errors()[constant]
+    plant = dataclasses.replace(ROBOT, **{constant: getattr(ROBOT, constant) * (1.0 + relative)})
+    fit, exact = FrictionEstimator(ROBOT, LINO), FrictionEstimator(ROBOT, LINO, EXACT)
+    told = FrictionEstimator(plant, LINO, EXACT)                # a fit that knows the plant's constant
+    for _ in range(20):
+        sample = synthetic(rng, 0.5, noise=0.05, robot=plant)
+        fit.update(sample), exact.update(sample), told.update(sample)
+    e, x = fit.estimate(), exact.estimate()
+    share = x.mu_t - told.estimate().mu_t                      # what the constant's error alone moves
+    assert told.estimate().mu_t == pytest.approx(0.5, abs=0.02)
+    assert abs(share) <= e.constants_sigma + 1e-9 and abs(e.mu_t - 0.5) < 2.0 * e.sigma
+    if constant == "m":   # a mass error shifts every balance alike: the residuals' spread does not show it
+        assert abs(share) > 3.0 * x.sigma
 
 
 def test_few_samples_or_a_wide_fit_are_not_confident():
@@ -126,7 +152,7 @@ def _measurement(t, hip_speed=0.0):
 def test_the_loop_feeds_a_sample_the_torque_commanded_actuation_delay_cycles_before_and_only_thrust_i_s():
     online = OnlineFriction(ROBOT, LINO)
     seen = []
-    online.fit.update = lambda s: seen.append(s.leg_torque) or False
+    online.fit.update = lambda s, variant_torque=None: seen.append(s.leg_torque) or False
     phases = [Phase.POSE_II, Phase.THRUST_I, Phase.THRUST_I, Phase.THRUST_I, Phase.THRUST_II, Phase.THRUST_II]
     for k, phase in enumerate(phases):
         online.record(_measurement(0.002 * k), phase, np.full(6, -1.0 - k))
@@ -151,6 +177,23 @@ def test_the_closed_loop_fit_on_linoleum_reads_the_plant_s_friction_and_the_flip
     assert abs(np.median(errors["horizontal balance"])) < 2.0
 
 
+def test_on_a_plant_with_hotter_windings_the_fit_s_sigma_covers_its_bias_and_the_lp_keeps_the_file():
+    """The plant's armature resistance 20 % above config/robot.yaml's (the sweep's edge): the motors give less
+    torque than the fit's forces say, and it reads that as less friction. Its noise sigma alone puts the error
+    at many sigma; with the constants' it is within two, so the fit never claims confidence and the LP
+    flies on the surface file's mu_t (measured: error -0.24, sigma 0.17, noise 0.03, seeds 1-3)."""
+    hot = load_sim_params(None).replace(override={"robot": {"r_a": 1.2 * ROBOT.r_a}, "surface": {}})
+    log = run_flip(ROBOT, LINO, hot, seed=1, thrust_config=MaxThrustConfig(estimate_friction=True))
+    assert log.success and log.mu_t_samples >= 10
+    error = log.mu_t_estimate - LINO.mu_t
+    exact = FrictionEstimator(ROBOT, LINO, EXACT)   # the same samples, the constants taken as exact
+    assert all(exact.update(sample) for sample in log.friction_samples)
+    assert exact.estimate().mu_t == pytest.approx(log.mu_t_estimate, rel=1e-9)
+    assert error < -3.0 * exact.estimate().sigma     # the noise's sigma alone: overconfident
+    assert abs(error) < 2.0 * log.mu_t_sigma         # the constants' with it: covered
+    assert np.all(log.array("mu_t") == LINO.mu_t)    # never confident: the LP kept the file's value
+
+
 def test_flip_trial_estimate_friction_reports_the_fit_from_the_graph(tmp_path):
     """The installed flip_trial, one process: FlipState carries the fit, the JSON its end value."""
     out = subprocess.run([executable("flip_trial"), "--estimate-friction", "--single-process", "--no-report",
@@ -159,7 +202,7 @@ def test_flip_trial_estimate_friction_reports_the_fit_from_the_graph(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["success"] and summary["mu_t_estimate"] == pytest.approx(LINO.mu_t, abs=0.05)
-    assert 0.0 < summary["mu_t_sigma"] < 0.1
+    assert 0.1 < summary["mu_t_sigma"] < 0.4   # the constants' uncertainty: 0.23-0.27 closed loop, seeds 1-20
     states = load_trial(tmp_path / "bag", keys=("rhex/flip_state",)).series["rhex/flip_state"]
     fitted = np.isfinite(np.asarray(states["mu_t_estimate"], dtype=float))
     assert fitted.any() and not fitted.all()        # nan until Thrust I's first samples

@@ -26,7 +26,7 @@ import numpy as np
 
 from rhex_flip.closed_loop import CORE_TIMES, run_flip
 from rhex_flip.control.flip_machine import Phase
-from rhex_flip.control.max_thrust import MaxThrust, contact_model
+from rhex_flip.control.max_thrust import MaxThrust, MaxThrustConfig, contact_model
 from rhex_flip.model.dynamics import Contact
 from rhex_flip.model.params import load_robot, load_surface
 from rhex_flip.model.thrust_lp import METHODS, solve
@@ -74,10 +74,11 @@ def run(problems: int = 1000, repeat: int = 5, seed: int = 0, surface: str = "li
     return stats
 
 
-def core_cycle(flips: int = 3, surface: str = "linoleum") -> dict:
+def core_cycle(flips: int = 3, surface: str = "linoleum", estimate_friction: bool = False) -> dict:
     """{core: (median_us, p99_us)} per sample over closed-loop flips (seeds 1..flips), plus 'sum' per sample."""
     robot, surf, sim = load_robot(), load_surface(surface), load_sim_params()
-    times = np.concatenate([run_flip(robot, surf, sim, seed=k, t_max=6.0).array("core_time")
+    config = MaxThrustConfig(estimate_friction=estimate_friction)
+    times = np.concatenate([run_flip(robot, surf, sim, seed=k, t_max=6.0, thrust_config=config).array("core_time")
                             for k in range(1, flips + 1)])
     out = {name: (float(np.median(t)) * 1e6, float(np.percentile(t, 99)) * 1e6) for name, t in zip(CORE_TIMES, times.T)}
     total = times.sum(axis=1)
@@ -93,6 +94,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--surface", default="linoleum")
     ap.add_argument("--flips", type=int, default=3, help="closed-loop flips for the per-sample table (0: none)")
+    ap.add_argument("--estimate-friction", action="store_true",
+                    help="the per-sample table with the online friction fit on (thrust_optimizer estimate_friction)")
     a = ap.parse_args(argv)
     stats = run(a.problems, a.repeat, a.seed, a.surface)
     n_states, n_lps, n_ok = stats.pop("n")
@@ -103,8 +106,9 @@ def main(argv=None) -> int:
         print(f"{name:18s} {med:10.1f} {p99:10.1f} {p99_best:23.1f}")
     print(f"OSQP / geometric median ratio: {ratio:.1f}x")
     if a.flips:
-        cycle = core_cycle(a.flips, a.surface)
-        print(f"\ncontroller cores per sample, {cycle.pop('n')} samples of {a.flips} closed-loop flips")
+        cycle = core_cycle(a.flips, a.surface, a.estimate_friction)
+        fit = ", the friction fit on" if a.estimate_friction else ""
+        print(f"\ncontroller cores per sample, {cycle.pop('n')} samples of {a.flips} closed-loop flips{fit}")
         print(f"{'':22s} {'median us':>10s} {'p99 us':>10s}")
         for name, (med, p99) in cycle.items():
             print(f"{name:22s} {med:10.1f} {p99:10.1f}")

@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -68,7 +68,7 @@ ROBUST_ITERATIONS = 5
 
 @dataclass(frozen=True)
 class FrictionConfig:
-    """The online fit's settings (defaults; not node parameters)."""
+    """The online fit's settings (defaults; not node parameters but for the constants' sigmas)."""
 
     mu_min: float = param(0.05, "smallest toe friction the fit considers", "-", 0.0, 5.0, declared=False)
     mu_max: float = param(1.5, "largest toe friction the fit considers", "-", 0.0, 5.0, lo_open=True,
@@ -92,6 +92,21 @@ class FrictionConfig:
                                       lo_open=True, declared=False)
     spring_sigma: float = param(1.9, "1-sigma of the stuck rear pair's spring and damper force (estimated "
                                 "compression and its rate)", "N", 0.0, 1e3, lo_open=True, declared=False)
+    # What the robot's constants are known to (thrust_optimizer's friction_*_sigma): an error in one biases
+    # every sample alike, which the residuals' spread cannot show. Relative 1-sigma; the defaults are the
+    # unknown-plant sweep's uniform ranges (trial/random_plants.py, issue 14: mass +-10 %, armature
+    # resistance +-20 %, leg stiffness +-30 %) as half-width / sqrt(3).
+    mass_sigma: float = param(0.1 / math.sqrt(3.0), "relative 1-sigma of the robot's mass", "-", 0.0, 1.0,
+                              declared=False)
+    resistance_sigma: float = param(0.2 / math.sqrt(3.0), "relative 1-sigma of the motors' armature resistance "
+                                    "(winding temperature)", "-", 0.0, 1.0, declared=False)
+    stiffness_sigma: float = param(0.3 / math.sqrt(3.0), "relative 1-sigma of the legs' radial stiffness (and "
+                                   "with it their damping)", "-", 0.0, 1.0, declared=False)
+
+    def constant_errors(self) -> dict[str, float]:
+        """RobotParams field -> relative 1-sigma, for the constants the fit's sigma accounts for."""
+        errors = {"m": self.mass_sigma, "r_a": self.resistance_sigma, "leg_stiffness": self.stiffness_sigma}
+        return {k: v for k, v in errors.items() if v > 0.0}
 
     def __post_init__(self):
         validate(self)
@@ -100,9 +115,10 @@ class FrictionConfig:
 @dataclass(frozen=True)
 class FrictionEstimate:
     mu_t: float          # the fit's toe friction (nan before the first sample)
-    sigma: float         # its 1-sigma (inf until it can be told)
+    sigma: float         # its 1-sigma (inf until it can be told): the noise's and the constants' in quadrature
     samples: int         # samples in the fit
     confident: bool      # enough samples and sigma below confident_sigma
+    constants_sigma: float = 0.0   # the constants' part of sigma
 
 
 @dataclass(frozen=True)
@@ -125,18 +141,25 @@ class ForceSample:
 
 
 class FrictionEstimator:
-    """Keeps each Thrust I sample's residual over a mu_t grid; estimate() fits them."""
+    """Keeps each Thrust I sample's residual over a mu_t grid; estimate() fits them.
+
+    Beside the robot's constants the residuals are also kept for each constant of
+    FrictionConfig.constant_errors one sigma off (`variants`): the shift of that least-squares fit is the
+    constant's share of the estimate's error, added to the noise's sigma in quadrature (first order)."""
 
     def __init__(self, robot: RobotParams, surface: SurfaceParams, config: FrictionConfig = FrictionConfig()):
         self.robot, self.mu_b, self.cfg = robot, surface.mu_b, config
         self.grid = np.arange(config.mu_min, config.mu_max + 0.5 * config.mu_step, config.mu_step)
         self._mu2 = self.grid * self.grid
         self._toe_mass = robot.motors_per_pair * legs.leg_masses(robot)[1]     # [kg] a pair's toes
+        self.variants = {name: replace(robot, **{name: getattr(robot, name) * (1.0 + e)})
+                         for name, e in config.constant_errors().items()}
         self.reset()
 
     def reset(self) -> None:
         self.curves: list[np.ndarray] = []   # per sample: its squared weighted residual at each grid mu_t
         self.used: list[ForceSample] = []    # ... and the sample (bench/friction_rows.py checks the rows on them)
+        self.variant_totals = np.zeros((len(self.variants), self.grid.size))   # the variants' summed residuals
         self._estimate: FrictionEstimate | None = None   # estimate() of these curves (a control cycle asks twice)
 
     @property
@@ -153,15 +176,18 @@ class FrictionEstimator:
         touching = [i for i in (1, 2) if s.in_contact[i]]
         return bool(touching) and all(self.direction(s.toe_speed[i], s.toe_speed_sigma[i]) < 0 for i in touching)
 
-    def update(self, s: ForceSample) -> bool:
-        """Add one sample (if its middle and front toes slide and it constrains mu_t); True if it was used."""
+    def update(self, s: ForceSample, variant_torque: dict[str, np.ndarray] | None = None) -> bool:
+        """Add one sample (if its middle and front toes slide and it constrains mu_t); True if it was used.
+        variant_torque: per variant whose motor model differs, the pair torques on the legs under it (else
+        the sample's)."""
         finite = np.all(np.isfinite(s.acceleration)) and np.all(np.isfinite(s.leg_torque)) and math.isfinite(s.tail_speed)
         if not finite or not self.sliding(s):
             return False
-        curve = self._residuals(s)
-        if curve is None:
+        curves = self._residuals(s, variant_torque or {})
+        if curves is None:
             return False
-        self.curves.append(curve)
+        self.curves.append(curves[0])
+        self.variant_totals += curves[1:]
         self.used.append(s)
         self._estimate = None
         return True
@@ -190,16 +216,26 @@ class FrictionEstimator:
             previous, i = i, int(np.argmin(robust))
             if i == previous:
                 break
-        mu, sigma, h = float(self.grid[i]), math.inf, self.cfg.mu_step
+        mu, sigma = self._vertex(robust, i), math.inf
         if 0 < i < self.grid.size - 1:
-            c0, c1, c2 = robust[i - 1], robust[i], robust[i + 1]
-            if c0 - 2.0 * c1 + c2 > 0.0:
-                mu += 0.5 * h * (c0 - c2) / (c0 - 2.0 * c1 + c2)   # the parabola's vertex between grid points
-            curvature = (total[i - 1] - 2.0 * total[i] + total[i + 1]) / (h * h)
+            curvature = (total[i - 1] - 2.0 * total[i] + total[i + 1]) / (self.cfg.mu_step ** 2)
             if curvature > 0.0 and n > 1:
                 sigma = math.sqrt(2.0 * max(float(total[i]) / (n - 1), 1e-12) / curvature)
+        least_squares = self._vertex(total, int(np.argmin(total)))
+        shifts = [self._vertex(t, int(np.argmin(t))) - least_squares for t in self.variant_totals]
+        constants = math.sqrt(sum(d * d for d in shifts))
+        sigma = math.hypot(sigma, constants)
         confident = n >= self.cfg.min_samples and sigma <= self.cfg.confident_sigma
-        return FrictionEstimate(mu, sigma, n, confident)
+        return FrictionEstimate(mu, sigma, n, confident, constants)
+
+    def _vertex(self, cost: np.ndarray, i: int) -> float:
+        """The minimum of cost near grid point i: the parabola's vertex through i and its neighbours."""
+        mu = float(self.grid[i])
+        if 0 < i < self.grid.size - 1:
+            c0, c1, c2 = cost[i - 1], cost[i], cost[i + 1]
+            if c0 - 2.0 * c1 + c2 > 0.0:
+                mu += 0.5 * self.cfg.mu_step * (c0 - c2) / (c0 - 2.0 * c1 + c2)
+        return mu
 
     def rows(self, s: ForceSample) -> "_Rows":
         """The sample's rows: what each measures (the balances with the toes' masses, the legs' torques, the
@@ -208,26 +244,37 @@ class FrictionEstimator:
         c = np.asarray(s.in_contact, dtype=bool)
         compression = np.where(np.isfinite(s.compression), s.compression, 0.0)
         rear = self.direction(s.toe_speed[0], s.toe_speed_sigma[0]) if c[0] else None
+        sigma = {"z": cfg.vertical_sigma, "y": cfg.horizontal_sigma}
+        for i in np.flatnonzero(c):
+            sigma[f"tau{i}"] = cfg.rear_torque_sigma if i == 0 else cfg.slide_torque_sigma
+        if rear == 0:
+            sigma["spring"] = cfg.spring_sigma
+        return _Rows(tuple(sigma), np.array(list(sigma.values())), self.measured(s, rear == 0),
+                     p.l - p.toe_radius - compression, np.asarray(s.gamma, dtype=float), p.toe_radius, c, rear,
+                     self.direction(s.tail_speed, s.tail_speed_sigma))
+
+    def measured(self, s: ForceSample, rear_stuck: bool, robot: RobotParams | None = None,
+                 leg_torque: np.ndarray | None = None) -> np.ndarray:
+        """What the rows measure, in rows()' order: with `robot`'s constants (default the fit's) and
+        `leg_torque` (default the sample's)."""
+        p = robot or self.robot
+        leg_torque = s.leg_torque if leg_torque is None else leg_torque
+        c = np.asarray(s.in_contact, dtype=bool)
+        compression = np.where(np.isfinite(s.compression), s.compression, 0.0)
         a, m_toe = s.acceleration, self._toe_mass
         a_toe = np.where(c, s.toe_acceleration, 0.0)
-        if rear == 0:
+        if rear_stuck:
             a_toe[0] = 0.0
-        sigma = {"z": cfg.vertical_sigma, "y": cfg.horizontal_sigma}
-        measured = {"z": p.m * (a[2] + GRAVITY) - m_toe * a[2] * c.sum(),
-                    "y": p.m * a[0] + m_toe * float(np.sum(np.where(c, a_toe - a[0], 0.0)))}
+        out = [p.m * (a[2] + GRAVITY) - m_toe * a[2] * c.sum(),
+               p.m * a[0] + m_toe * float(np.sum(np.where(c, a_toe - a[0], 0.0)))]
         # the toes' point masses on the ground: what their weight and their acceleration along it take of
         # the leg's torque, m_toe r x (a_toe - g), r from the hip to the toe mass at l - delta
         reach = p.l - compression
         toe_moment = m_toe * reach * (np.cos(s.gamma) * GRAVITY + np.sin(s.gamma) * a_toe)
-        for i in np.flatnonzero(c):
-            sigma[f"tau{i}"] = cfg.rear_torque_sigma if i == 0 else cfg.slide_torque_sigma
-            measured[f"tau{i}"] = -s.leg_torque[i] + toe_moment[i]
-        if rear == 0:
-            sigma["spring"] = cfg.spring_sigma
-            measured["spring"] = dyn.spring_force(p, compression[0], s.compression_rate[0])
-        return _Rows(tuple(sigma), np.array(list(sigma.values())), np.array(list(measured.values())),
-                     p.l - p.toe_radius - compression, np.asarray(s.gamma, dtype=float), p.toe_radius, c, rear,
-                     self.direction(s.tail_speed, s.tail_speed_sigma))
+        out += [-leg_torque[i] + toe_moment[i] for i in np.flatnonzero(c)]
+        if rear_stuck:
+            out.append(dyn.spring_force(p, compression[0], s.compression_rate[0]))
+        return np.array(out, dtype=float)
 
     def row_errors(self, s: ForceSample, g_z, g_y, f_zc: float, g_yc: float) -> dict[str, float]:
         """Each row's measured value less what the given ground forces (per pair (3,), and the tail's) make of
@@ -239,8 +286,9 @@ class FrictionEstimator:
         predicted += f_zc * rows.unit("z") + g_yc * rows.unit("y")
         return dict(zip(rows.names, (rows.measured - predicted).tolist()))
 
-    def _residuals(self, s: ForceSample) -> np.ndarray | None:
-        """The sample's squared weighted least-squares residual at each grid mu_t, or None if it has no
+    def _residuals(self, s: ForceSample, variant_torque: dict[str, np.ndarray] | None = None) -> np.ndarray | None:
+        """The sample's squared weighted least-squares residual at each grid mu_t, (1 + variants, grid): as
+        measured, then as each variant measures it (the rows' geometry is the same); or None if it has no
         degree of freedom left (rear toe and tail both at rest: their tangential forces explain anything).
 
         Unknowns: the touching toes' and the tail corner's ground forces, each a column of the rows that is
@@ -250,7 +298,9 @@ class FrictionEstimator:
         mu, mu2 = self.grid, self._mu2
         rows = self.rows(s)
         w = 1.0 / rows.sigma
-        b = w * rows.measured
+        torque = variant_torque or {}
+        b = w * np.array([rows.measured] + [self.measured(s, rows.rear == 0, v, torque.get(name))
+                                            for name, v in self.variants.items()])   # (1 + variants, rows)
         fixed = [rows.unit("z") - rows.tail * self.mu_b * rows.unit("y")]   # the tail: G_yc = -+mu_b F_zc
         if rows.tail == 0:
             fixed.append(rows.unit("y"))                                     # ... or at rest, any G_yc
@@ -266,26 +316,27 @@ class FrictionEstimator:
             return None
         basis, _ = np.linalg.qr(np.array(fixed).T * w[:, None])             # the mu_t-free forces' span
         project = lambda x: x - basis @ (basis.T @ x)                        # noqa: E731 - what they cannot explain
-        base = float(b @ project(b))
+        base = np.einsum("vr,vr->v", b, b - (b @ basis) @ basis.T)[:, None]   # (1 + variants, 1)
         if not varying:
-            return np.full(mu.size, base)
+            return np.repeat(base, mu.size, axis=1)
         b0 = np.array([project(w * c0) for c0, _ in varying])               # (k, rows)
         b1 = np.array([project(w * c1) for _, c1 in varying])
         # normal equations per grid point: N(mu) x = v(mu), N = B^T B with B = b0 + mu b1 (projected)
         n0, n1, n2 = b0 @ b0.T, b0 @ b1.T + b1 @ b0.T, b1 @ b1.T
-        v0, v1 = b0 @ b, b1 @ b
+        v0, v1 = b @ b0.T, b @ b1.T                                          # (1 + variants, k)
         if len(varying) == 1:
-            v = v0[0] + mu * v1[0]
+            v = v0[:, :1] + mu * v1[:, :1]
             explained = v * v / np.maximum(n0[0, 0] + mu * n1[0, 0] + mu2 * n2[0, 0], 1e-300)
         elif len(varying) == 2:
             a11, a12, a22 = (n0[i, j] + mu * n1[i, j] + mu2 * n2[i, j] for i, j in ((0, 0), (0, 1), (1, 1)))
-            x1, x2 = v0[0] + mu * v1[0], v0[1] + mu * v1[1]
+            x1, x2 = v0[:, :1] + mu * v1[:, :1], v0[:, 1:2] + mu * v1[:, 1:2]
             det = np.maximum(a11 * a22 - a12 * a12, 1e-300)
             explained = (a22 * x1 * x1 - 2.0 * a12 * x1 * x2 + a11 * x2 * x2) / det
         else:
-            nm = n0[None] + mu[:, None, None] * n1[None] + mu2[:, None, None] * n2[None]
-            v = v0[None] + mu[:, None] * v1[None]
-            explained = np.einsum("gk,gk->g", v, np.linalg.solve(nm, v[:, :, None])[:, :, 0])
+            nm = n0[None] + mu[:, None, None] * n1[None] + mu2[:, None, None] * n2[None]   # (grid, k, k)
+            v = v0[:, None, :] + mu[None, :, None] * v1[:, None, :]                     # (1 + variants, grid, k)
+            solved = np.linalg.solve(nm[None], v[..., None])[..., 0]
+            explained = np.einsum("vgk,vgk->vg", v, solved)
         return np.maximum(base - explained, 0.0)
 
 
@@ -367,7 +418,8 @@ class OnlineFriction:
 
     A sample enters the fit when the command it measured (ACTUATION_DELAY cycles back) was Thrust I's; the
     torque that acted is that command through the duty mapper's eq. (17), clipped, and the motor model (14)
-    at the speeds and battery voltage the sample measured."""
+    at the speeds and battery voltage the sample measured (for the resistance variant, through its
+    motor model)."""
 
     def __init__(self, robot: RobotParams, surface: SurfaceParams, config: FrictionConfig = FrictionConfig()):
         self.robot = robot
@@ -385,7 +437,12 @@ class OnlineFriction:
             duty = np.clip(duty_from_torque(p, cmd.motor_torque, cmd.hip_speed, cmd.battery_voltage), -1.0, 1.0)
             acted = torque_from_duty(p, duty, m.hip_speed, m.battery_voltage)
             earlier = self._previous[0] if len(self._previous) == 2 else None
-            self.fit.update(force_sample(p, m, last, acted, earlier))
+            s = force_sample(p, m, last, acted, earlier)
+            # the same duty through a variant's motor model (only a resistance variant's differs)
+            variant_torque = {name: s.leg_torque + (torque_from_duty(v, duty, m.hip_speed, m.battery_voltage)
+                                                    - acted).reshape(3, 2).sum(1)
+                              for name, v in self.fit.variants.items() if name == "r_a"}
+            self.fit.update(s, variant_torque)
         self._commands.append(_Command(phase, np.array(motor_torque, dtype=float), np.array(m.hip_speed, dtype=float),
                                        float(m.battery_voltage)))
         self._previous.append(m)

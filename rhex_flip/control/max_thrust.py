@@ -72,6 +72,16 @@ class MaxThrustConfig:
     estimate_friction: bool = param(
         False, "fit the toe friction mu_t online during Thrust I (control/friction_estimate.py) and use it in "
         "the LP, instead of the surface file's, once the fit is confident")
+    friction_mass_sigma: float = param(
+        FrictionConfig().mass_sigma, "relative 1-sigma of config/robot.yaml's mass, which the friction fit's "
+        "sigma accounts for (default: the unknown-plant sweep's +-10 % as uniform)", "-", 0.0, 1.0)
+    friction_resistance_sigma: float = param(
+        FrictionConfig().resistance_sigma, "relative 1-sigma of the motors' armature resistance r_a (winding "
+        "temperature), which the friction fit's sigma accounts for (default: the sweep's +-20 % as uniform)",
+        "-", 0.0, 1.0)
+    friction_stiffness_sigma: float = param(
+        FrictionConfig().stiffness_sigma, "relative 1-sigma of the legs' radial stiffness, which the friction "
+        "fit's sigma accounts for (default: the sweep's +-30 % as uniform)", "-", 0.0, 1.0)
 
     def __post_init__(self):
         validate(self)
@@ -85,7 +95,9 @@ class MaxThrust:
     def __init__(self, robot: RobotParams, surface: SurfaceParams, config: MaxThrustConfig = MaxThrustConfig()):
         self.robot, self.surface, self.cfg = robot, surface, config
         self.file_surface = surface
-        self.online = OnlineFriction(robot, surface) if config.estimate_friction else None
+        known = FrictionConfig(mass_sigma=config.friction_mass_sigma, resistance_sigma=config.friction_resistance_sigma,
+                               stiffness_sigma=config.friction_stiffness_sigma)
+        self.online = OnlineFriction(robot, surface, known) if config.estimate_friction else None
         self.tail_free = False
         self.before: Measurement | None = None   # the last cycle's measurement (the compression's rate)
 
