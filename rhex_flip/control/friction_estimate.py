@@ -144,16 +144,17 @@ class FrictionEstimator:
     """Keeps each Thrust I sample's residual over a mu_t grid; estimate() fits them.
 
     Beside the robot's constants the residuals are also kept for each constant of
-    FrictionConfig.constant_errors one sigma off (`variants`): the shift of that least-squares fit is the
-    constant's share of the estimate's error, added to the noise's sigma in quadrature (first order)."""
+    FrictionConfig.constant_errors one sigma off either way (`variants`): the larger shift of those two
+    least-squares fits is the constant's share of the estimate's error (the fit answers a stronger motor
+    more than a weaker one), added to the noise's sigma in quadrature."""
 
     def __init__(self, robot: RobotParams, surface: SurfaceParams, config: FrictionConfig = FrictionConfig()):
         self.robot, self.mu_b, self.cfg = robot, surface.mu_b, config
         self.grid = np.arange(config.mu_min, config.mu_max + 0.5 * config.mu_step, config.mu_step)
         self._mu2 = self.grid * self.grid
         self._toe_mass = robot.motors_per_pair * legs.leg_masses(robot)[1]     # [kg] a pair's toes
-        self.variants = {name: replace(robot, **{name: getattr(robot, name) * (1.0 + e)})
-                         for name, e in config.constant_errors().items()}
+        self.variants = {(name, sign): replace(robot, **{name: getattr(robot, name) * (1.0 + sign * e)})
+                         for name, e in config.constant_errors().items() for sign in (1, -1)}
         self.reset()
 
     def reset(self) -> None:
@@ -176,7 +177,7 @@ class FrictionEstimator:
         touching = [i for i in (1, 2) if s.in_contact[i]]
         return bool(touching) and all(self.direction(s.toe_speed[i], s.toe_speed_sigma[i]) < 0 for i in touching)
 
-    def update(self, s: ForceSample, variant_torque: dict[str, np.ndarray] | None = None) -> bool:
+    def update(self, s: ForceSample, variant_torque: dict[tuple[str, int], np.ndarray] | None = None) -> bool:
         """Add one sample (if its middle and front toes slide and it constrains mu_t); True if it was used.
         variant_torque: per variant whose motor model differs, the pair torques on the legs under it (else
         the sample's)."""
@@ -222,8 +223,10 @@ class FrictionEstimator:
             if curvature > 0.0 and n > 1:
                 sigma = math.sqrt(2.0 * max(float(total[i]) / (n - 1), 1e-12) / curvature)
         least_squares = self._vertex(total, int(np.argmin(total)))
-        shifts = [self._vertex(t, int(np.argmin(t))) - least_squares for t in self.variant_totals]
-        constants = math.sqrt(sum(d * d for d in shifts))
+        shifts = {}
+        for (name, _), t in zip(self.variants, self.variant_totals):
+            shifts[name] = max(shifts.get(name, 0.0), abs(self._vertex(t, int(np.argmin(t))) - least_squares))
+        constants = math.sqrt(sum(d * d for d in shifts.values()))
         sigma = math.hypot(sigma, constants)
         confident = n >= self.cfg.min_samples and sigma <= self.cfg.confident_sigma
         return FrictionEstimate(mu, sigma, n, confident, constants)
@@ -286,7 +289,8 @@ class FrictionEstimator:
         predicted += f_zc * rows.unit("z") + g_yc * rows.unit("y")
         return dict(zip(rows.names, (rows.measured - predicted).tolist()))
 
-    def _residuals(self, s: ForceSample, variant_torque: dict[str, np.ndarray] | None = None) -> np.ndarray | None:
+    def _residuals(self, s: ForceSample,
+                   variant_torque: dict[tuple[str, int], np.ndarray] | None = None) -> np.ndarray | None:
         """The sample's squared weighted least-squares residual at each grid mu_t, (1 + variants, grid): as
         measured, then as each variant measures it (the rows' geometry is the same); or None if it has no
         degree of freedom left (rear toe and tail both at rest: their tangential forces explain anything).
@@ -441,7 +445,7 @@ class OnlineFriction:
             # the same duty through a variant's motor model (only a resistance variant's differs)
             variant_torque = {name: s.leg_torque + (torque_from_duty(v, duty, m.hip_speed, m.battery_voltage)
                                                     - acted).reshape(3, 2).sum(1)
-                              for name, v in self.fit.variants.items() if name == "r_a"}
+                              for name, v in self.fit.variants.items() if name[0] == "r_a"}
             self.fit.update(s, variant_torque)
         self._commands.append(_Command(phase, np.array(motor_torque, dtype=float), np.array(m.hip_speed, dtype=float),
                                        float(m.battery_voltage)))
