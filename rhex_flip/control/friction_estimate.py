@@ -240,9 +240,10 @@ class FrictionEstimator:
                 mu += 0.5 * self.cfg.mu_step * (c0 - c2) / (c0 - 2.0 * c1 + c2)
         return mu
 
-    def rows(self, s: ForceSample) -> "_Rows":
+    def rows(self, s: ForceSample, variant_torque: dict[tuple[str, int], np.ndarray] | None = None) -> "_Rows":
         """The sample's rows: what each measures (the balances with the toes' masses, the legs' torques, the
-        stuck rear leg's spring and damper), its weight, and the geometry of the unknown forces."""
+        stuck rear leg's spring and damper), as each variant measures it, its weight, and the geometry of the
+        unknown forces."""
         p, cfg = self.robot, self.cfg
         c = np.asarray(s.in_contact, dtype=bool)
         compression = np.where(np.isfinite(s.compression), s.compression, 0.0)
@@ -252,32 +253,36 @@ class FrictionEstimator:
             sigma[f"tau{i}"] = cfg.rear_torque_sigma if i == 0 else cfg.slide_torque_sigma
         if rear == 0:
             sigma["spring"] = cfg.spring_sigma
-        return _Rows(tuple(sigma), np.array(list(sigma.values())), self.measured(s, rear == 0),
+        measured = self.measured(s, rear == 0, variant_torque)
+        return _Rows(tuple(sigma), np.array(list(sigma.values())), measured[0],
                      p.l - p.toe_radius - compression, np.asarray(s.gamma, dtype=float), p.toe_radius, c, rear,
-                     self.direction(s.tail_speed, s.tail_speed_sigma))
+                     self.direction(s.tail_speed, s.tail_speed_sigma), measured[1:])
 
-    def measured(self, s: ForceSample, rear_stuck: bool, robot: RobotParams | None = None,
-                 leg_torque: np.ndarray | None = None) -> np.ndarray:
-        """What the rows measure, in rows()' order: with `robot`'s constants (default the fit's) and
-        `leg_torque` (default the sample's)."""
-        p = robot or self.robot
-        leg_torque = s.leg_torque if leg_torque is None else leg_torque
+    def measured(self, s: ForceSample, rear_stuck: bool,
+                 variant_torque: dict[tuple[str, int], np.ndarray] | None = None) -> np.ndarray:
+        """What the rows measure, in rows()' order, (1 + variants, rows): with the fit's constants, then
+        with each variant's (and its pair torques on the legs, where variant_torque gives them)."""
+        robots = [self.robot, *self.variants.values()]
+        torque = variant_torque or {}
+        torques = np.array([s.leg_torque] + [torque.get(name, s.leg_torque) for name in self.variants])
         c = np.asarray(s.in_contact, dtype=bool)
         compression = np.where(np.isfinite(s.compression), s.compression, 0.0)
         a, m_toe = s.acceleration, self._toe_mass
         a_toe = np.where(c, s.toe_acceleration, 0.0)
         if rear_stuck:
             a_toe[0] = 0.0
-        out = [p.m * (a[2] + GRAVITY) - m_toe * a[2] * c.sum(),
-               p.m * a[0] + m_toe * float(np.sum(np.where(c, a_toe - a[0], 0.0)))]
+        mass = np.array([p.m for p in robots])
+        out = [mass * (a[2] + GRAVITY) - m_toe * a[2] * c.sum(),
+               mass * a[0] + m_toe * float(np.sum(np.where(c, a_toe - a[0], 0.0)))]
         # the toes' point masses on the ground: what their weight and their acceleration along it take of
-        # the leg's torque, m_toe r x (a_toe - g), r from the hip to the toe mass at l - delta
-        reach = p.l - compression
+        # the leg's torque, m_toe r x (a_toe - g), r from the hip to the toe mass at l - delta (the
+        # variants' geometry is the fit's)
+        reach = self.robot.l - compression
         toe_moment = m_toe * reach * (np.cos(s.gamma) * GRAVITY + np.sin(s.gamma) * a_toe)
-        out += [-leg_torque[i] + toe_moment[i] for i in np.flatnonzero(c)]
+        out += [-torques[:, i] + toe_moment[i] for i in np.flatnonzero(c)]
         if rear_stuck:
-            out.append(dyn.spring_force(p, compression[0], s.compression_rate[0]))
-        return np.array(out, dtype=float)
+            out.append(np.array([dyn.spring_force(p, compression[0], s.compression_rate[0]) for p in robots]))
+        return np.array(out, dtype=float).T
 
     def row_errors(self, s: ForceSample, g_z, g_y, f_zc: float, g_yc: float) -> dict[str, float]:
         """Each row's measured value less what the given ground forces (per pair (3,), and the tail's) make of
@@ -300,11 +305,9 @@ class FrictionEstimator:
         once; the rest (a sliding toe's normal force, its friction on the cone) are solved per grid point in
         closed form."""
         mu, mu2 = self.grid, self._mu2
-        rows = self.rows(s)
+        rows = self.rows(s, variant_torque)
         w = 1.0 / rows.sigma
-        torque = variant_torque or {}
-        b = w * np.array([rows.measured] + [self.measured(s, rows.rear == 0, v, torque.get(name))
-                                            for name, v in self.variants.items()])   # (1 + variants, rows)
+        b = w * np.vstack((rows.measured, rows.variant_measured))           # (1 + variants, rows)
         fixed = [rows.unit("z") - rows.tail * self.mu_b * rows.unit("y")]   # the tail: G_yc = -+mu_b F_zc
         if rows.tail == 0:
             fixed.append(rows.unit("y"))                                     # ... or at rest, any G_yc
@@ -357,6 +360,7 @@ class _Rows:
     touching: np.ndarray     # (3,) bool
     rear: int | None         # the rear toe's slide direction (0: stuck), None when it does not touch
     tail: int                # the tail corner's slide direction (0: at rest)
+    variant_measured: np.ndarray   # (variants, rows): measured as each FrictionEstimator.variants measures it
 
     def unit(self, name: str) -> np.ndarray:
         return np.eye(len(self.names))[self.names.index(name)]
