@@ -194,6 +194,21 @@ def test_on_a_plant_with_hotter_windings_the_fit_s_sigma_covers_its_bias_and_the
     assert np.all(log.array("mu_t") == LINO.mu_t)    # never confident: the LP kept the file's value
 
 
+def test_a_robot_with_measured_constants_flies_on_the_fit_of_a_floor_more_slippery_than_its_file():
+    """Mass to 0.5 %, winding resistance to 1 %, legs to 5 %: on a 0.25 plant under linoleum's 0.39 the fit's
+    sigma falls below confident_sigma in Thrust I and the LP takes its mu_t from then on; the flip succeeds
+    (closed loop, seeds 1-20: 19/20 trials took the fit, sigma 0.023-0.032, all in one thrust)."""
+    slippery = load_sim_params(None).replace(override={"robot": {}, "surface": {"mu_t": 0.25}})
+    measured = MaxThrustConfig(estimate_friction=True, friction_mass_sigma=0.005, friction_resistance_sigma=0.01,
+                               friction_stiffness_sigma=0.05)
+    log = run_flip(ROBOT, LINO, slippery, seed=1, thrust_config=measured)
+    lp_mu = log.array("mu_t")
+    took = np.flatnonzero(lp_mu != LINO.mu_t)
+    assert log.success and log.thrusts == 1 and took.size
+    assert log.array("phase")[took[0]] == Phase.THRUST_I and np.all(np.abs(lp_mu[took] - 0.25) < 0.05)
+    assert log.mu_t_sigma <= FrictionConfig().confident_sigma
+
+
 def test_flip_trial_estimate_friction_reports_the_fit_from_the_graph(tmp_path):
     """The installed flip_trial, one process: FlipState carries the fit, the JSON its end value."""
     out = subprocess.run([executable("flip_trial"), "--estimate-friction", "--single-process", "--no-report",
