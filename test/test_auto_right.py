@@ -119,7 +119,11 @@ def test_auto_right_flips_the_robot_without_a_goal_and_then_leaves_it_standing()
         assert states[-1].autonomous and states[-1].thrust_count == 1
         t_flip = _t(states[-1])
         _spin_until(g, states, lambda s: _t(s) > t_flip + 3.0)   # landed, standing: never started again
-        assert not any(s.autonomous for s in states if _t(s) > t_flip), "an autonomous start on an upright robot"
+        after = [s for s in states if _t(s) > t_flip]
+        assert all(s.phase == FlipState.FLIPPED for s in after), "an autonomous start on an upright robot"
+        # the attempt is over once the robot lands (past the tail end face), and no other starts
+        ended = next(i for i, s in enumerate(after) if not s.autonomous)
+        assert _t(after[ended]) < t_flip + 1.0 and not any(s.autonomous for s in after[ended:])
 
 
 def test_a_goal_during_the_delay_starts_at_once_and_is_its_own():

@@ -560,3 +560,63 @@ def test_time_going_back_before_the_thrust_aborts():
     fm.step(meas(0.1, phi=np.zeros(6)))
     fm.step(meas(0.09, phi=np.zeros(6)))
     assert fm.phase == Phase.ABORTED and "stale" in fm.result().message
+
+
+def flipped(pol=None):
+    """A machine just past the tip-over (FLIPPED), with the rear toes down."""
+    fm = started(pol)
+    _, t = to_thrust(fm)
+    t += 0.002
+    fm.step(meas(t, fm.tip_over_pitch + fm.cfg.flip_margin + 0.001, 0.2, contact=(True, False, False)))
+    assert fm.phase == Phase.FLIPPED and fm.done and fm.result().success
+    return fm, t
+
+
+def test_a_flip_is_final_only_once_past_the_tail_end_face():
+    """FLIPPED is the tip-over about the tail corner; the outcome is final (finished) once the body is past
+    the end face's far corner (landing), since until then it can still fall back."""
+    fm, t = flipped()
+    assert not fm.finished and np.isclose(fm.result().t_end, t)
+    for k, p in enumerate(np.linspace(fm.tip_over_pitch + 0.1, fm.land_pitch + 0.01, 20)):
+        fm.step(meas(t + 0.002 * (k + 1), p, 3.0, contact=(False, False, False)))
+    assert fm.phase == Phase.FLIPPED and fm.finished and fm.result().success
+    assert np.isclose(fm.result().t_end, t)          # the flip's time is the tip-over's
+
+
+def test_a_flip_that_falls_back_over_the_tail_corner_before_the_landing_is_no_flip():
+    """The apex just past the tip-over, the tail lifted: the body can rock back (carpet's random draw 189
+    did). The machine then says so, and the attempt ends without success."""
+    fm, t = flipped()
+    fm.step(meas(t + 0.002, fm.tip_over_pitch - 0.5 * fm.cfg.flip_margin, -0.5, contact=(True, False, False)))
+    assert fm.phase == Phase.FLIPPED and not fm.finished     # within the hysteresis: not yet
+    out = fm.step(meas(t + 0.004, fm.tip_over_pitch - 1.5 * fm.cfg.flip_margin, -0.5, contact=(True, False, False)))
+    assert fm.phase == Phase.ABORTED and fm.finished and not fm.result().success
+    assert "fell back" in fm.result().message and out.thrust is None
+    assert np.isclose(fm.result().t_end, t + 0.004)
+
+
+def test_a_body_at_rest_on_its_tail_end_face_is_no_flip():
+    fm, t = flipped()
+    p = 0.5 * (fm.tip_over_pitch + fm.land_pitch)
+    while fm.phase == Phase.FLIPPED:
+        t += 0.002
+        fm.step(meas(t, p, 0.0, contact=(False, False, False)))
+        assert t < 2 * fm.cfg.phase_timeout
+    assert t > fm.cfg.phase_timeout and "end face" in fm.result().message and not fm.result().success
+
+
+def test_measurements_lost_between_the_tip_over_and_the_landing_leave_the_outcome_unknown():
+    fm, t = flipped()
+    fm.missed(t + fm.cfg.stale_timeout - 0.002)
+    assert fm.phase == Phase.FLIPPED
+    fm.missed(t + fm.cfg.stale_timeout + 0.002)
+    assert fm.phase == Phase.ABORTED and "after the tip-over" in fm.result().message
+
+
+def test_a_released_flip_keeps_its_outcome():
+    """After the owner has gone (the goal answered), the robot put back on its back is not a fall-back."""
+    fm, t = flipped()
+    fm.release()
+    fm.step(meas(t + 0.002, 0.0, -1.0))
+    fm.missed(t + 1.0)
+    assert fm.phase == Phase.FLIPPED and fm.result().success

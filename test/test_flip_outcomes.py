@@ -176,3 +176,17 @@ def test_a_new_goal_flips_from_legs_left_anywhere_by_a_fall(k):
     # at rest, within the accelerometer's bias-limited tilt (accel_bias_sigma / g, 5 mrad) of the truth
     assert abs(log.array("est_pitch")[first] - log.array("pitch")[first]) < R.accel_bias_sigma / GRAVITY, hips
     assert log.success and log.thrusts == 1, (hips, log.message)
+
+
+def test_the_controller_says_flipped_only_of_a_robot_that_lands_upright():
+    """Carpet's random plant 189 (a weak motor, the closed-loop sweep of docs/MEASUREMENTS.md): its tail-free
+    retry's apex is at the tip-over and the body rocks back over the tail corner. The machine's verdict is
+    the truth's (before: FLIPPED, the robot on its back)."""
+    from rhex_flip.control.max_thrust import MaxThrustConfig
+    from rhex_flip.trial import random_plants
+    surface = load_surface("carpet")
+    plant = random_plants.sim_params(SP, random_plants.draw(189, R, surface))
+    lg = run_flip(R, surface, plant, seed=189, t_max=13.0, thrust_config=MaxThrustConfig(estimate_friction=True))
+    tip_over = np.pi / 2 - np.arctan2(R.h, R.d)
+    assert lg.max_pitch >= tip_over                      # the body reached the tip-over about the tail corner
+    assert lg.flipped == lg.upright, lg.message

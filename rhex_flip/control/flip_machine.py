@@ -10,6 +10,12 @@ spent (ThrustPolicy.begin(..., tail_free=True)). The tail-down thrust caps
 the energy a weak robot injects (docs/MEASUREMENTS.md, "The tail-free
 retry"); a flip with the tail lifted beats none.
 
+FLIPPED is the tip-over about the tail corner. The outcome is final
+(`finished`) only once the body is past the tail end face (the landing):
+until then a flip whose apex is at the tip-over can rock back, and one that
+falls back over the tail corner, rests on the end face or loses its
+measurements there ends ABORTED instead.
+
 The machine decides the phase and, outside the thrust phases, the leg PD
 commands; during a thrust it asks a ThrustPolicy for the pair torques (the
 model-based maximal thrust LP, or the paper's open-loop sweeps). It never
@@ -133,6 +139,7 @@ class AttemptResult:
     max_pitch: float     # [rad]
     message: str
     t_start: float       # [s] when the attempt started
+    t_end: float = math.nan   # [s] when it reached FLIPPED or ended otherwise (nan: under way)
 
 
 # _Attempt.retry: the tail-free retry not (yet) decided, the body settling for it, its thrust running
@@ -158,6 +165,7 @@ class _Attempt:
     rest_since: float | None = None   # [s] settling for the retry: at rest since
     posed: bool = False               # this Pose I has had every leg at its pose (it then waits for rest)
     posing_gaps: int = 0              # gaps over stale_timeout before the first thrust (each restarted the phase)
+    released: bool = False            # release() has handed a FLIPPED machine back (its owner is gone)
 
 
 class FlipMachine:
@@ -194,6 +202,11 @@ class FlipMachine:
     def missed(self, t: float, why: str = "inputs stale or invalid") -> None:
         """A cycle at time t without a usable measurement: the attempt rides it out (its torque is zero) and
         is aborted once none has come for stale_timeout (before the first thrust: for pose_timeout)."""
+        if self._tipping:   # flipped, not yet landed: without measurements the outcome is unknown
+            if t - max(self.a.t_last if self.a.t_last is not None else -math.inf, self.a.t_phase) > self.cfg.stale_timeout:
+                self.a.message = f"{why} for over {self.cfg.stale_timeout} s after the tip-over, before the landing"
+                self._enter(Phase.ABORTED, t)
+            return
         last = self.a.t_last if self.a.t_last is not None else self.a.t_start
         limit = self.cfg.pose_timeout if self.phase in POSING_PHASES else self.cfg.stale_timeout
         if self.phase not in DONE_PHASES and t - last > limit:
@@ -203,19 +216,33 @@ class FlipMachine:
     def done(self) -> bool:
         return self.phase in DONE_PHASES
 
+    @property
+    def _tipping(self) -> bool:
+        """Past the tip-over, not yet landed, and still the attempt's owner's."""
+        return self.phase == Phase.FLIPPED and not self.a.landing and not self.a.released
+
+    @property
+    def finished(self) -> bool:
+        """The outcome is final: ABORTED, or FLIPPED and past the tail end face (landing). Between the
+        tip-over and the landing a flip can still fall back (the tail lifted, the apex at the tip-over)."""
+        return self.phase == Phase.ABORTED or (self.phase == Phase.FLIPPED and self.a.landing)
+
     def result(self) -> AttemptResult:
         """The current (or last) attempt's outcome."""
         return AttemptResult(self.phase == Phase.FLIPPED, self.a.thrusts, self.a.max_pitch, self.a.message,
-                             self.a.t_start)
+                             self.a.t_start, self.a.t_phase if self.done else math.nan)
 
     def release(self) -> None:
         """The attempt's owner (a goal) is gone: back to IDLE, except that a flipped robot keeps standing."""
         if self.phase != Phase.FLIPPED:
             self.phase = Phase.IDLE
+        self.a.released = True
 
     def step(self, m: Measurement) -> Output:
         """Advance the machine with one measurement; returns the torques to apply now."""
         a, cfg = self.a, self.cfg
+        if self._tipping and math.isfinite(m.t):
+            a.t_last = m.t
         if self.phase not in DONE_PHASES:
             last, a.t_last = a.t_last, m.t
             finite = all(math.isfinite(x) for x in (m.t, m.pitch, m.pitch_rate))
@@ -256,9 +283,20 @@ class FlipMachine:
         # face's far corner, pi - tip_over_pitch) falls onto its belly. Legs coast
         # until then; then to the standing pose (straight down from the belly, now
         # facing the ground) to land on. The pitch wraps to -pi on landing: |pitch|.
-        a = self.a
+        a, cfg = self.a, self.cfg
         if not a.landing:
             a.landing = abs(m.pitch) >= self.land_pitch or m.pitch < -math.pi / 2
+        if self._tipping:   # (a released machine's robot may have been put back on its back by hand)
+            still = m.at_rest if m.at_rest is not None else abs(m.pitch_rate) < cfg.rest_rate
+            if m.pitch < self.tip_over_pitch - cfg.flip_margin and m.pitch_rate < -cfg.rest_rate:
+                a.message = f"fell back over the tail corner after the tip-over (pitch {m.pitch:.2f} rad)"
+                self._enter(Phase.ABORTED, m.t)
+                return self._on_aborted(m)
+            if still and m.t - a.t_phase > cfg.phase_timeout:
+                a.message = (f"past the tip-over but at rest on the tail end face {cfg.phase_timeout} s later "
+                             f"(pitch {m.pitch:.2f} rad)")
+                self._enter(Phase.ABORTED, m.t)
+                return self._on_aborted(m)
         if not a.landing:
             # Keep pushing with the toes still on the ground (the rear toes stuck
             # under the hips: released, the hip is a free pin and the body stalls

@@ -281,7 +281,7 @@ class ThrustOptimizerNode(Node):
             self.diag.count("autonomous_starts")
 
     def end_autonomous_attempt(self, t: float) -> None:
-        if self.autonomous and self.goal is None and self.machine.done:
+        if self.autonomous and self.goal is None and self.machine.finished:
             r = self.machine.result()
             self.auto.ended(t, r.success)
             self.autonomous = False
@@ -331,7 +331,8 @@ class ThrustOptimizerNode(Node):
         await self._done_future
         r = self.machine.result()
         res = SelfRight.Result(success=r.success, thrusts=r.thrusts, max_pitch=r.max_pitch,
-                               duration=(self.last.t - self.t_goal) if self.last else 0.0, message=r.message)
+                               duration=r.t_end - self.t_goal if math.isfinite(r.t_end) else
+                               (self.last.t - self.t_goal) if self.last else 0.0, message=r.message)
         if goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif res.success:
@@ -346,7 +347,7 @@ class ThrustOptimizerNode(Node):
         return res
 
     def finish_if_done(self):
-        if self.goal is not None and self.machine.done and self._done_future is not None and not self._done_future.done():
+        if self.goal is not None and self.machine.finished and self._done_future is not None and not self._done_future.done():
             self._done_future.set_result(True)
 
 

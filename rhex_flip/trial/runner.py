@@ -133,7 +133,8 @@ class _Client(Node):
         self.models: dict[int, int] = {}     # stamp -> HipTorque.contact_model
         self.phase = Phase.IDLE
         self.auto_start: float | None = None   # [s] the first sample of an autonomous attempt (auto_right)
-        self.auto_end: FlipState | None = None   # its last state (FLIPPED or ABORTED)
+        self.auto_final: FlipState | None = None   # its entry into FLIPPED or ABORTED (FLIPPED may still fall back)
+        self.auto_end: FlipState | None = None   # that state, once the attempt is over (its autonomous flag cleared)
         self.t_final: float | None = None   # [s] stamp of the latest entry into FLIPPED or ABORTED
         self.final: FlipState | None = None   # that state, since the goal was sent
         self.wall_final = 0.0                 # [s] monotonic time it came
@@ -206,8 +207,12 @@ class _Client(Node):
         if m.autonomous:
             if self.auto_start is None:
                 self.auto_start = self.trial_time(stamp_ns(m.header.stamp))
-            if phase in (Phase.FLIPPED, Phase.ABORTED) and self.auto_end is None:
-                self.auto_end = m
+            final = self.auto_final
+            if phase in (Phase.FLIPPED, Phase.ABORTED) and self.auto_end is None and (final is None or
+                                                                                    final.phase != m.phase):
+                self.auto_final = m
+        elif self.auto_final is not None and self.auto_end is None:
+            self.auto_end = self.auto_final
         t = self.trial_time(stamp_ns(m.header.stamp))
         self.attempt_peak = (max(self.attempt_peak[0], m.thrust_count), max(self.attempt_peak[1], m.max_pitch))
         if phase != self.phase:
