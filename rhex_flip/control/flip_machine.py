@@ -203,7 +203,8 @@ class FlipMachine:
         """A cycle at time t without a usable measurement: the attempt rides it out (its torque is zero) and
         is aborted once none has come for stale_timeout (before the first thrust: for pose_timeout)."""
         if self._tipping:   # flipped, not yet landed: without measurements the outcome is unknown
-            if t - max(self.a.t_last if self.a.t_last is not None else -math.inf, self.a.t_phase) > self.cfg.stale_timeout:
+            last = self.a.t_phase if self.a.t_last is None else max(self.a.t_last, self.a.t_phase)
+            if t - last > self.cfg.stale_timeout:
                 self.a.message = f"{why} for over {self.cfg.stale_timeout} s after the tip-over, before the landing"
                 self._enter(Phase.ABORTED, t)
             return
@@ -287,11 +288,11 @@ class FlipMachine:
         if not a.landing:
             a.landing = abs(m.pitch) >= self.land_pitch or m.pitch < -math.pi / 2
         if self._tipping:   # (a released machine's robot may have been put back on its back by hand)
-            still = m.at_rest if m.at_rest is not None else abs(m.pitch_rate) < cfg.rest_rate
             if m.pitch < self.tip_over_pitch - cfg.flip_margin and m.pitch_rate < -cfg.rest_rate:
                 a.message = f"fell back over the tail corner after the tip-over (pitch {m.pitch:.2f} rad)"
                 self._enter(Phase.ABORTED, m.t)
                 return self._on_aborted(m)
+            still = m.at_rest if m.at_rest is not None else abs(m.pitch_rate) < cfg.rest_rate
             if still and m.t - a.t_phase > cfg.phase_timeout:
                 a.message = (f"past the tip-over but at rest on the tail end face {cfg.phase_timeout} s later "
                              f"(pitch {m.pitch:.2f} rad)")
