@@ -203,8 +203,7 @@ class FlipMachine:
         """A cycle at time t without a usable measurement: the attempt rides it out (its torque is zero) and
         is aborted once none has come for stale_timeout (before the first thrust: for pose_timeout)."""
         if self._tipping:   # flipped, not yet landed: without measurements the outcome is unknown
-            last = self.a.t_phase if self.a.t_last is None else max(self.a.t_last, self.a.t_phase)
-            if t - last > self.cfg.stale_timeout:
+            if t - self.a.t_last > self.cfg.stale_timeout:   # step() keeps t_last while tipping
                 self.a.message = f"{why} for over {self.cfg.stale_timeout} s after the tip-over, before the landing"
                 self._enter(Phase.ABORTED, t)
             return

@@ -184,7 +184,7 @@ class FrictionEstimator:
         finite = np.all(np.isfinite(s.acceleration)) and np.all(np.isfinite(s.leg_torque)) and math.isfinite(s.tail_speed)
         if not finite or not self.sliding(s):
             return False
-        curves = self._residuals(s, variant_torque or {})
+        curves = self._residuals(s, variant_torque)
         if curves is None:
             return False
         self.curves.append(curves[0])
@@ -253,20 +253,17 @@ class FrictionEstimator:
             sigma[f"tau{i}"] = cfg.rear_torque_sigma if i == 0 else cfg.slide_torque_sigma
         if rear == 0:
             sigma["spring"] = cfg.spring_sigma
-        measured = self.measured(s, rear == 0, variant_torque)
+        measured = self._measured(s, c, compression, rear == 0, variant_torque or {})
         return _Rows(tuple(sigma), np.array(list(sigma.values())), measured[0],
                      p.l - p.toe_radius - compression, np.asarray(s.gamma, dtype=float), p.toe_radius, c, rear,
                      self.direction(s.tail_speed, s.tail_speed_sigma), measured[1:])
 
-    def measured(self, s: ForceSample, rear_stuck: bool,
-                 variant_torque: dict[tuple[str, int], np.ndarray] | None = None) -> np.ndarray:
-        """What the rows measure, in rows()' order, (1 + variants, rows): with the fit's constants, then
-        with each variant's (and its pair torques on the legs, where variant_torque gives them)."""
+    def _measured(self, s: ForceSample, c: np.ndarray, compression: np.ndarray, rear_stuck: bool,
+                  variant_torque: dict[tuple[str, int], np.ndarray]) -> np.ndarray:
+        """What rows() measures, in its order, (1 + variants, rows): with the fit's constants, then with
+        each variant's (and its pair torques on the legs, where variant_torque gives them)."""
         robots = [self.robot, *self.variants.values()]
-        torque = variant_torque or {}
-        torques = np.array([s.leg_torque] + [torque.get(name, s.leg_torque) for name in self.variants])
-        c = np.asarray(s.in_contact, dtype=bool)
-        compression = np.where(np.isfinite(s.compression), s.compression, 0.0)
+        torques = np.array([s.leg_torque] + [variant_torque.get(name, s.leg_torque) for name in self.variants])
         a, m_toe = s.acceleration, self._toe_mass
         a_toe = np.where(c, s.toe_acceleration, 0.0)
         if rear_stuck:

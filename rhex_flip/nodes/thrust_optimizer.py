@@ -331,8 +331,7 @@ class ThrustOptimizerNode(Node):
         await self._done_future
         r = self.machine.result()
         res = SelfRight.Result(success=r.success, thrusts=r.thrusts, max_pitch=r.max_pitch,
-                               duration=r.t_end - self.t_goal if math.isfinite(r.t_end) else
-                               (self.last.t - self.t_goal) if self.last else 0.0, message=r.message)
+                               duration=r.t_end - self.t_goal, message=r.message)   # finished: t_end is set
         if goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif res.success:
